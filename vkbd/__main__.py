@@ -1,0 +1,3 @@
+from vkbd.cli import main
+
+main()

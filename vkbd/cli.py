@@ -1,0 +1,53 @@
+"""The `vkbd` command line: one Typer app, one sub-module per pipeline stage.
+
+Every `VkbdError` (bad input) becomes one line on stderr and exit code 2, no traceback.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import typer
+
+from vkbd.errors import VkbdError
+
+app = typer.Typer(
+    help="Simulate virtual-keyboard typing with an RL-controlled biomechanical arm.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+
+
+def _register() -> None:
+    # Imported here so `vkbd --help` stays fast and each stage owns its own commands.
+    from vkbd.layout.cli import layout_app
+    from vkbd.train.cli import train_command
+    from vkbd.simulate.cli import simulate_command
+    from vkbd.score.cli import score_command
+    from vkbd.tune.cli import tune_app
+    from vkbd.decode.cli import decode_command, lm_app
+
+    app.add_typer(layout_app, name="layout", help="Validate, compile (to MJCF) and draw keyboard layouts.")
+    app.command("train", help="Train a typing policy (SAC, two-stage curriculum).")(train_command)
+    app.command("simulate", help="Simulate typing phrases on a layout; write traces and metrics.")(simulate_command)
+    app.command("score", help="Compare simulated typing with user data (z-scores).")(score_command)
+    app.add_typer(tune_app, name="tune", help="Tune decoder parameters by Bayesian optimisation.")
+    app.command("decode", help="Decode touch traces into text with the map-based decoder.")(decode_command)
+    app.add_typer(lm_app, name="lm", help="Build the language models the decoder uses.")
+
+
+_register()
+
+
+def main() -> None:
+    """Console-script entry point: bad input -> one line on stderr, exit code 2."""
+    try:
+        app()
+    except VkbdError as exc:
+        message = " ".join(str(exc).split())  # exactly one line
+        typer.echo(f"vkbd: error: {message}", err=True)
+        sys.exit(exc.exit_code)
+    except KeyboardInterrupt:
+        typer.echo("vkbd: interrupted", err=True)
+        sys.exit(130)

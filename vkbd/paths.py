@@ -1,0 +1,85 @@
+"""Where shipped data (layouts, policies) lives, in a wheel and in a source checkout."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Iterator
+
+_PKG = Path(__file__).resolve().parent
+
+
+def _data_dir(name: str) -> Path:
+    installed = _PKG / "_data" / name  # wheel: force-included by pyproject
+    if installed.is_dir():
+        return installed
+    return _PKG.parent / name  # source checkout / editable install
+
+
+def layouts_dir() -> Path:
+    return _data_dir("layouts")
+
+
+def policies_dir() -> Path:
+    return _data_dir("policies")
+
+
+DEFAULT_LAYOUT_NAME = "dudley2019-hex"
+
+
+def default_layout_path() -> Path:
+    return layouts_dir() / f"{DEFAULT_LAYOUT_NAME}.json"
+
+
+def shipped_policy_dir(condition: str) -> Path:
+    return policies_dir() / condition
+
+
+def cache_dir() -> Path:
+    """Per-user cache (XDG), e.g. for language models built on first use."""
+    base = os.environ.get("VKBD_CACHE_DIR") or os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    path = Path(base) / "vkbd" if not os.environ.get("VKBD_CACHE_DIR") else Path(base)
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+@contextmanager
+def atomic_write(path: str | Path, mode: str = "w") -> Iterator:
+    """Write to a temp file beside `path`, rename over it only when the block succeeds.
+
+    Nothing the user already has is lost if we fail half-way.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        with open(tmp, mode) as fh:
+            yield fh
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+
+
+@contextmanager
+def atomic_path(path: str | Path) -> Iterator[Path]:
+    """Like `atomic_write` for libraries that want a file name (matplotlib, pandas, torch)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
