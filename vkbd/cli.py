@@ -45,8 +45,8 @@ def main() -> None:
     try:
         app()
     except VkbdError as exc:
-        message = " ".join(str(exc).split())  # exactly one line
-        typer.echo(f"vkbd: error: {message}", err=True)
+        for line in str(exc).splitlines() or [type(exc).__name__]:  # one line per problem
+            typer.echo(f"vkbd: error: {line}", err=True)
         sys.exit(exc.exit_code)
     except KeyboardInterrupt:
         typer.echo("vkbd: interrupted", err=True)

@@ -1,0 +1,230 @@
+"""Declarative keyboard layouts (pydantic v2). See docs/layouts.md and docs/layout.schema.json.
+
+Keyboard frame: origin at the layout's origin, x to the user's right, y away from the user in the
+keyboard plane, z the plane's normal (towards the user's side). The pose places this frame in the
+thorax frame (origin at the manubrium, x forward, y left, z up).
+"""
+
+from __future__ import annotations
+
+import math
+from functools import cached_property
+from typing import Annotated, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from vkbd.layout import geometry
+
+SPACE = "space"
+Shape = Literal["hexagon", "rectangle", "circle"]
+
+
+def _check_label(label: str) -> str:
+    if label == SPACE:
+        return label
+    if len(label) != 1 or not label.isprintable() or label.isspace():
+        raise ValueError(f"label {label!r} must be one printable, non-blank character or 'space'")
+    return label
+
+
+class Pose(BaseModel):
+    """Where the keyboard is, relative to the manubrium (thorax frame)."""
+
+    model_config = ConfigDict(extra="forbid")
+    position_m: tuple[float, float, float] = Field(
+        description="keyboard origin: forward (x), left (y), up (z) of the manubrium, metres")
+    tilt_deg: float = Field(0.0, ge=-90, le=90,
+                            description="rotation about the lateral axis; positive tilts the surface towards the user")
+
+
+class Key(BaseModel):
+    """One key: the character it types, where its centre is, and its outline."""
+
+    model_config = ConfigDict(extra="forbid")
+    label: str = Field(description="the character the key types; 'space' for the space bar")
+    x: float = Field(description="centre, metres, keyboard frame (to the right)")
+    y: float = Field(description="centre, metres, keyboard frame (away from the user)")
+    shape: Shape = "hexagon"
+    size_m: float | tuple[float, float] = Field(
+        description="hexagon: diameter across corners; circle: diameter; rectangle: [width, height]")
+
+    _check = field_validator("label")(classmethod(lambda cls, v: _check_label(v)))
+
+    @model_validator(mode="after")
+    def _size_fits_shape(self) -> "Key":
+        sizes = self.size_m if isinstance(self.size_m, tuple) else (self.size_m,)
+        if self.shape == "rectangle" and len(sizes) != 2:
+            raise ValueError(f"key {self.label!r}: a rectangle needs size_m [width, height]")
+        if self.shape != "rectangle" and len(sizes) != 1:
+            raise ValueError(f"key {self.label!r}: a {self.shape} needs one size_m (diameter)")
+        for s in sizes:
+            if not s > 0:
+                raise ValueError(f"key {self.label!r}: size_m must be positive, got {s}")
+        return self
+
+    @property
+    def char(self) -> str:
+        return " " if self.label == SPACE else self.label
+
+    @property
+    def center(self) -> tuple[float, float]:
+        return (self.x, self.y)
+
+    def outline(self) -> np.ndarray:
+        """Corner points (N x 2) in the keyboard frame."""
+        if self.shape == "hexagon":
+            local = geometry.hexagon_outline(float(self.size_m))
+        elif self.shape == "circle":
+            local = geometry.circle_outline(float(self.size_m))
+        else:
+            w, h = self.size_m  # type: ignore[misc]
+            local = geometry.rectangle_outline(w, h)
+        return local + np.array([self.x, self.y])
+
+    @property
+    def radius_m(self) -> float:
+        """Half the key's smaller extent: the target radius the curricula shrink to."""
+        if self.shape == "rectangle":
+            return min(self.size_m) / 2.0  # type: ignore[arg-type]
+        return float(self.size_m) / 2.0
+
+
+class Row(BaseModel):
+    """Compact form: a row of same-shaped keys, centred on x = stagger."""
+
+    model_config = ConfigDict(extra="forbid")
+    labels: str | list[str] = Field(description="one label per key, e.g. 'qwertyuiop'")
+    y: float = Field(description="row centre line, metres")
+    stagger_m: float = 0.0
+
+
+class RowBlock(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    pitch_m: float = Field(gt=0, description="centre-to-centre distance within a row")
+    shape: Shape = "hexagon"
+    size_m: float | tuple[float, float]
+    rows: list[Row]
+
+    def expand(self) -> list[dict]:
+        keys = []
+        for row in self.rows:
+            labels = list(row.labels) if isinstance(row.labels, str) else row.labels
+            n = len(labels)
+            for i, label in enumerate(labels):
+                x = (i - (n - 1) / 2.0) * self.pitch_m + row.stagger_m
+                keys.append(dict(label=label, x=round(x, 6), y=row.y, shape=self.shape, size_m=self.size_m))
+        return keys
+
+
+class Layout(BaseModel):
+    """A keyboard: name, pose and keys (explicit `keys` and/or compact `rows`)."""
+
+    model_config = ConfigDict(extra="forbid")
+    name: str = Field(min_length=1)
+    description: str = ""
+    pose: Pose
+    keys: list[Key] = Field(default_factory=list)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _expand_rows(cls, data):
+        if isinstance(data, dict) and "rows" in data:
+            data = dict(data)
+            block = RowBlock.model_validate(data.pop("rows"))
+            data["keys"] = block.expand() + list(data.get("keys", []))
+        return data
+
+    @model_validator(mode="after")
+    def _check_keys(self) -> "Layout":
+        seen: dict[str, int] = {}
+        for i, k in enumerate(self.keys):
+            if k.label in seen:
+                raise ValueError(f"duplicate label {k.label!r} (keys {seen[k.label]} and {i})")
+            seen[k.label] = i
+        if SPACE not in seen:
+            raise ValueError("layout has no 'space' key")
+        outlines = [k.outline() for k in self.keys]
+        for i in range(len(self.keys)):
+            for j in range(i + 1, len(self.keys)):
+                d = geometry.overlap_depth(outlines[i], outlines[j])
+                if d > 1e-9:
+                    raise ValueError(f"keys {self.keys[i].label!r} and {self.keys[j].label!r} overlap by {d * 1000:.1f} mm")
+        return self
+
+    # ---- geometry -------------------------------------------------------------------------
+    def key(self, label: str) -> Key:
+        for k in self.keys:
+            if k.label == label:
+                return k
+        raise KeyError(label)
+
+    @property
+    def labels(self) -> list[str]:
+        return [k.label for k in self.keys]
+
+    @property
+    def chars(self) -> set[str]:
+        return {k.char for k in self.keys}
+
+    def label_of(self, char: str) -> str:
+        return SPACE if char == " " else char
+
+    def centers(self) -> np.ndarray:
+        return np.array([k.center for k in self.keys], dtype=float)
+
+    def rotation(self) -> np.ndarray:
+        """3x3 matrix whose columns are the keyboard axes (x, y, z) in the thorax frame."""
+        t = math.radians(self.pose.tilt_deg)
+        ex = np.array([0.0, -1.0, 0.0])  # user's right
+        ey = np.array([math.cos(t), 0.0, math.sin(t)])  # away from the user, raised by the tilt
+        ez = np.cross(ex, ey)
+        return np.stack([ex, ey, ez], axis=1)
+
+    def to_thorax(self, xy) -> np.ndarray:
+        """Keyboard-plane points (..., 2) or (..., 3) -> thorax frame (..., 3)."""
+        p = np.asarray(xy, dtype=float)
+        if p.shape[-1] == 2:
+            p = np.concatenate([p, np.zeros(p.shape[:-1] + (1,))], axis=-1)
+        return p @ self.rotation().T + np.asarray(self.pose.position_m)
+
+    def to_keyboard(self, xyz) -> np.ndarray:
+        """Thorax-frame points (..., 3) -> keyboard frame (..., 3)."""
+        p = np.asarray(xyz, dtype=float) - np.asarray(self.pose.position_m)
+        return p @ self.rotation()
+
+    def nearest_key(self, xy) -> np.ndarray:
+        """Index of the key whose centre is nearest to each point (..., 2)."""
+        p = np.asarray(xy, dtype=float)[..., None, :2]
+        return np.argmin(((p - self.centers()) ** 2).sum(-1), axis=-1)
+
+    def min_center_distance(self) -> float:
+        c = self.centers()
+        d = np.sqrt(((c[:, None] - c[None]) ** 2).sum(-1))
+        d[np.diag_indices_from(d)] = np.inf
+        return float(d.min())
+
+    def scaled(self, key_scale: float = 1.0, **pose_changes) -> "Layout":
+        """A variant with key sizes and pitch scaled together and the pose changed (design sweeps)."""
+        keys = []
+        for k in self.keys:
+            size = tuple(s * key_scale for s in k.size_m) if isinstance(k.size_m, tuple) else k.size_m * key_scale
+            keys.append(k.model_copy(update=dict(x=k.x * key_scale, y=k.y * key_scale, size_m=size)))
+        pose = self.pose.model_copy(update=pose_changes)
+        return Layout(name=self.name, description=self.description, pose=pose, keys=keys)
+
+
+def mirror_layout(layout: Layout) -> Layout:
+    """Reflect the keyboard about the thorax mid-plane: typing it with the right arm is the left
+    hand typing the original (Sect. 3.6). Key x and pose y change sign; labels stay."""
+    px, py, pz = layout.pose.position_m
+    keys = [k.model_copy(update=dict(x=-k.x)) for k in layout.keys]
+    return Layout(name=f"{layout.name}-mirrored", description=layout.description,
+                  pose=layout.pose.model_copy(update=dict(position_m=(px, -py, pz))), keys=keys)
+
+
+def mirror_keyboard_xy(xy) -> np.ndarray:
+    """Reflect keyboard-frame points about the mid-plane's trace on the keyboard (x -> -x)."""
+    q = np.array(xy, dtype=float).copy()
+    q[..., 0] *= -1.0
+    return q

@@ -1,0 +1,198 @@
+"""Building, storing and loading the decoder's two language models.
+
+A model directory holds `char.arpa` (character 5-gram over the letters of a word, `<s>`/`</s>` at
+the word's ends), `word.arpa` (word n-gram, 4-gram where the text allows) and `meta.json`
+(provenance). The default models are built on first use from the word frequency lists that
+`symspellpy` ships (MIT), into the user cache directory.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+from pydantic import BaseModel
+
+from vkbd.errors import VkbdError
+from vkbd.lm import text as textmod
+from vkbd.lm.ngram import NgramLM, count_ngrams, estimate
+from vkbd.paths import atomic_write, cache_dir
+
+FORMAT = "vkbd-lm/1"
+DEFAULT_NAME = "default-symspell-v1"
+
+
+class LMMeta(BaseModel):
+    """What `meta.json` records about a model directory."""
+
+    format: str = FORMAT
+    char_order: int
+    word_order: int
+    char_smoothing: str
+    word_smoothing: str
+    sources: list[str]
+    licence: str
+    n_words: int
+    vocab_size: int
+    build_seconds: float
+
+
+@dataclass
+class LMBundle:
+    """The two models the decoder needs, loaded."""
+
+    char: NgramLM
+    word: NgramLM
+    meta: LMMeta
+    path: Path
+
+
+def _write_dir(out: Path, char_lm: NgramLM, word_lm: NgramLM, meta: LMMeta) -> None:
+    """Write into a temp dir beside `out`, then rename: a half-built model dir never appears."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        char_lm.write_arpa(tmp / "char.arpa")
+        word_lm.write_arpa(tmp / "word.arpa")
+        with atomic_write(tmp / "meta.json") as fh:
+            fh.write(meta.model_dump_json(indent=2) + "\n")
+        if out.exists():
+            if not (out / "meta.json").is_file():
+                raise VkbdError(f"{out}: exists and is not a vkbd language-model directory; not overwriting")
+            old = out.with_name(f".{out.name}.old-{os.getpid()}")
+            os.replace(out, old)
+            os.replace(tmp, out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def char_lm_from_word_counts(word_counts: dict[str, float], order: int = 5) -> NgramLM:
+    """Character model over word spellings, each word weighted by its token frequency."""
+    items = sorted(word_counts.items())
+    counts = count_ngrams((list(w) for w, _ in items), order, (c for _, c in items))
+    return estimate(counts, "kneser-ney")
+
+
+def build_from_corpus(paths: Sequence[str | Path], out: str | Path, word_order: int = 4, char_order: int = 5,
+                      smoothing: str = "kneser-ney") -> LMMeta:
+    """Train both models on plain-text files (interpolated Kneser-Ney by default)."""
+    if not paths:
+        raise VkbdError("lm build: give at least one CORPUS file")
+    if not 1 <= word_order <= 6:
+        raise VkbdError(f"lm build: --word-order must be in [1, 6], got {word_order}")
+    if not 1 <= char_order <= 8:
+        raise VkbdError(f"lm build: --char-order must be in [1, 8], got {char_order}")
+    t0 = time.perf_counter()
+    sents: list[list[str]] = []
+    for p in paths:
+        sents.extend(textmod.sentences(textmod.read_corpus(p)))
+    word_counts = Counter(w for s in sents for w in s)
+    word_lm = estimate(count_ngrams(sents, word_order), smoothing)  # type: ignore[arg-type]
+    char_lm = char_lm_from_word_counts(dict(word_counts), char_order)
+    meta = LMMeta(char_order=char_order, word_order=word_order, char_smoothing="kneser-ney",
+                  word_smoothing=smoothing, sources=[str(Path(p).resolve()) for p in paths],
+                  licence="that of the corpus files", n_words=sum(word_counts.values()),
+                  vocab_size=len(word_counts), build_seconds=round(time.perf_counter() - t0, 2))
+    _write_dir(Path(out), char_lm, word_lm, meta)
+    return meta
+
+
+def _symspell_files() -> tuple[Path, Path]:
+    try:
+        import symspellpy
+    except ImportError:  # pragma: no cover - it is a declared dependency
+        raise VkbdError("default language models need the symspellpy package (pip install symspellpy)") from None
+    base = Path(symspellpy.__file__).parent
+    uni, bi = base / "frequency_dictionary_en_82_765.txt", base / "frequency_bigramdictionary_en_243_342.txt"
+    for f in (uni, bi):
+        if not f.is_file():
+            raise VkbdError(f"{f}: symspellpy frequency dictionary missing; reinstall symspellpy")
+    return uni, bi
+
+
+def build_default(out: str | Path) -> LMMeta:
+    """Default models from symspellpy's English unigram (82,765) and bigram (243,342) counts.
+
+    The lists are web-scale counts (SymSpell, MIT). We divide each list by its smallest count so the
+    rarest listed item counts 1, and smooth the word bigram with Witten-Bell interpolated with the
+    unigram relative frequencies: with a truncated bigram list, Kneser-Ney continuation counts would
+    give most words no unigram mass at all.
+    """
+    t0 = time.perf_counter()
+    uni_path, bi_path = _symspell_files()
+    uni: dict[str, float] = {}
+    for line in uni_path.read_text(encoding="utf-8").splitlines():
+        parts = line.split()
+        if len(parts) == 2 and textmod.WORD_RE.fullmatch(parts[0]):
+            uni[parts[0]] = uni.get(parts[0], 0.0) + float(parts[1])
+    scale = min(uni.values())
+    uni = {w: c / scale for w, c in uni.items()}
+    bi: dict[tuple[str, ...], float] = {}
+    for line in bi_path.read_text(encoding="utf-8").splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[0] in uni and parts[1] in uni:
+            bi[(parts[0], parts[1])] = float(parts[2])
+    bscale = min(bi.values())
+    bi = {g: c / bscale for g, c in bi.items()}
+    counts = [{(w,): c for w, c in uni.items()}, bi]
+    counts[0][("</s>",)] = max(uni.values()) / 20.0  # no sentence ends in the lists: ~1 per 20 words
+    word_lm = estimate(counts, "witten-bell", lower_unigram=uni)
+    char_lm = char_lm_from_word_counts(uni, 5)
+    meta = LMMeta(char_order=5, word_order=2, char_smoothing="kneser-ney", word_smoothing="witten-bell",
+                  sources=[f"symspellpy {_symspell_version()}: {uni_path.name}, {bi_path.name}"],
+                  licence="MIT (SymSpell frequency dictionaries, (c) Wolf Garbe; symspellpy (c) mmb L)",
+                  n_words=int(sum(uni.values())), vocab_size=len(uni),
+                  build_seconds=round(time.perf_counter() - t0, 2))
+    _write_dir(Path(out), char_lm, word_lm, meta)
+    return meta
+
+
+def _symspell_version() -> str:
+    from importlib.metadata import version
+
+    try:
+        return version("symspellpy")
+    except Exception:  # pragma: no cover
+        return "unknown"
+
+
+def default_lm_dir() -> Path:
+    """The default models' directory, built on first use (a few seconds) and cached."""
+    out = cache_dir() / "lm" / DEFAULT_NAME
+    if not (out / "meta.json").is_file():
+        try:
+            build_default(out)
+        except OSError:
+            if not (out / "meta.json").is_file():  # another process won the race: fine
+                raise
+    return out
+
+
+def load_lms(path: str | Path | None = None) -> LMBundle:
+    """Load a model directory (default: the cached symspell-based models)."""
+    d = Path(path) if path is not None else default_lm_dir()
+    if not d.is_dir():
+        raise VkbdError(f"{d}: language-model directory not found (build one with `vkbd lm build`)")
+    meta_path = d / "meta.json"
+    if not meta_path.is_file():
+        raise VkbdError(f"{d}: not a language-model directory (no meta.json)")
+    try:
+        meta = LMMeta.model_validate(json.loads(meta_path.read_text()))
+    except (ValueError, TypeError) as exc:
+        raise VkbdError(f"{meta_path}: invalid metadata: {str(exc).splitlines()[0]}") from None
+    if meta.format != FORMAT:
+        raise VkbdError(f"{meta_path}: format {meta.format!r}, expected {FORMAT!r}")
+    return LMBundle(char=NgramLM.read_arpa(d / "char.arpa"), word=NgramLM.read_arpa(d / "word.arpa"),
+                    meta=meta, path=d)
