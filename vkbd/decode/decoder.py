@@ -1,0 +1,339 @@
+"""The map-based decoder of Hetzel et al. (2021, Sect. 3.7): touch model x character LM x word LM.
+
+Per word (touches between delimiter touches) we run token passing over the lexicon trie:
+a token is (trie node, score) after consuming touches 0..i-1, and each touch either matches the
+edge into a child (ln N(o_i | key) + ln P_c(char | prefix)), is an insertion (κ_ins + ln N(o_i | best
+key): the touch typed nothing), or is preceded by one omitted letter (κ_del + ln P_c(char | prefix)).
+After each touch tokens below (best − beam) are dropped and at most `max_tokens` survive. The
+n-best word ends (+ the literal nearest-key string, so out-of-lexicon words typed accurately survive)
+are then combined with the word LM by eq. 6, reading both terms as distributions over the candidates:
+    argmax_L  λ · softmax(ln P(O|L)P_c(L)) + (1 − λ) · softmax(ln P_w(L | S)).
+(Eq. 6 adds a density to a probability; normalising each over the same candidates makes the sum a
+mixture whose weight λ means the same whatever the units of the touch density.)
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from vkbd.decode.keymap import DELIMITER_LABELS, SPACE, KeyMap
+from vkbd.decode.lexicon import Lexicon
+from vkbd.errors import VkbdError
+from vkbd.lm.build import LMBundle
+from vkbd.lm.ngram import BOS, EOS
+
+LOG_2PI = math.log(2.0 * math.pi)
+SENTENCE_END = (".", "?", "!")
+
+# the paper's domains (Sect. 3.7); variances in mm² (σ from 2.5 to 5 mm)
+DOMAINS: dict[str, tuple[float, float]] = {
+    "ins_penalty": (-20, -2),
+    "del_penalty": (-20, -2),
+    "var_x_mm2": (6.25, 25.0),
+    "var_y_mm2": (6.25, 25.0),
+    "lam": (0.1, 0.9),
+}
+
+
+class DecoderParams(BaseModel):
+    """The five tuned parameters. Variances are of the touch Gaussian, in mm²."""
+
+    model_config = ConfigDict(extra="forbid")
+    ins_penalty: int = Field(-8, ge=-20, le=-2, description="κ for a touch being an insertion (ln weight)")
+    del_penalty: int = Field(-8, ge=-20, le=-2, description="κ for an omission before a touch (ln weight)")
+    var_x_mm2: float = Field(12.5, ge=6.25, le=25.0, description="touch-model variance along x, mm²")
+    var_y_mm2: float = Field(12.5, ge=6.25, le=25.0, description="touch-model variance along y, mm²")
+    lam: float = Field(0.5, ge=0.1, le=0.9, description="λ: weight of touch+char model vs word LM")
+
+    @classmethod
+    def parse(cls, data: dict, source: str = "parameters") -> "DecoderParams":
+        """Validate, turning pydantic's report into one VkbdError line naming the parameter."""
+        try:
+            return cls.model_validate(data)
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            name = ".".join(str(p) for p in err["loc"]) or "?"
+            lo_hi = DOMAINS.get(name)
+            dom = f" (domain [{lo_hi[0]}, {lo_hi[1]}])" if lo_hi else ""
+            raise VkbdError(f"{source}: parameter {name}: {err['msg']}{dom}, got {err.get('input')!r}") from None
+
+    def as_list(self) -> list[float]:
+        return [self.ins_penalty, self.del_penalty, self.var_x_mm2, self.var_y_mm2, self.lam]
+
+    @classmethod
+    def from_list(cls, x) -> "DecoderParams":
+        return cls.parse(dict(zip(DOMAINS, [int(x[0]), int(x[1]), float(x[2]), float(x[3]), float(x[4])])))
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    """Search settings (not tuned): beam width in nats, token cap, n-best size, literal candidate."""
+
+    beam: float = 12.0
+    max_tokens: int = 128
+    nbest: int = 16
+    literal_candidate: bool = True
+
+
+@dataclass
+class Word:
+    """One word's touches (mm) and what ended it."""
+
+    xy_mm: np.ndarray
+    literal: str          # nearest letter key per touch
+    delimiter: str        # the delimiter character after the word ('' at phrase end)
+
+
+@dataclass
+class PreparedPhrase:
+    """A phrase split into words once; reused for every parameter set during tuning."""
+
+    group: tuple
+    stimulus: str
+    typed: str
+    words: list[Word] = field(default_factory=list)
+    leading: str = ""  # delimiters before the first word
+
+
+def touch_loglik(xy_mm: np.ndarray, centers_mm: np.ndarray, vx: float, vy: float) -> np.ndarray:
+    """ln N(o | key) for every touch and letter key, (N, K); diagonal Gaussian in mm."""
+    dx = xy_mm[:, None, 0] - centers_mm[None, :, 0]
+    dy = xy_mm[:, None, 1] - centers_mm[None, :, 1]
+    return -0.5 * (dx * dx / vx + dy * dy / vy) - LOG_2PI - 0.5 * math.log(vx * vy)
+
+
+def _children(lex: Lexicon, nodes: np.ndarray, scores: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """All children of `nodes`, with parent score + ln P_c(edge)."""
+    cnt = lex.n_children[nodes]
+    tot = int(cnt.sum())
+    if tot == 0:
+        return np.empty(0, np.int32), np.empty(0)
+    rep = np.repeat(np.arange(len(nodes)), cnt)
+    starts = np.cumsum(cnt) - cnt
+    ch = lex.first_child[nodes][rep] + (np.arange(tot) - starts[rep])
+    return ch, scores[rep] + lex.lpc[ch]
+
+
+class _Scratch:
+    """Per-node best-score buffer for O(n) de-duplication (reset after each use)."""
+
+    def __init__(self, n: int):
+        self.best = np.full(n, -np.inf)
+
+    def dedupe(self, nodes: np.ndarray, scores: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        best = self.best
+        np.maximum.at(best, nodes, scores)
+        keep = best[nodes] == scores
+        nodes, scores = nodes[keep], scores[keep]
+        # exact ties: keep the first occurrence only
+        if len(nodes) > 1:
+            _, first = np.unique(nodes, return_index=True)
+            if len(first) != len(nodes):
+                first.sort()
+                nodes, scores = nodes[first], scores[first]
+        best[nodes] = -np.inf
+        return nodes, scores
+
+
+def _prune(nodes: np.ndarray, scores: np.ndarray, beam: float, cap: int) -> tuple[np.ndarray, np.ndarray]:
+    if len(scores) == 0:
+        return nodes, scores
+    keep = scores >= scores.max() - beam
+    nodes, scores = nodes[keep], scores[keep]
+    if len(scores) > cap:
+        idx = np.argpartition(-scores, cap - 1)[:cap]
+        nodes, scores = nodes[idx], scores[idx]
+    return nodes, scores
+
+
+def search_word(lex: Lexicon, E: np.ndarray, params: DecoderParams, cfg: SearchConfig,
+                scratch: _Scratch) -> tuple[np.ndarray, np.ndarray]:
+    """Token passing over the trie for one word; returns (word ids, ln P(O|L)P_c(L)), best first."""
+    ins = params.ins_penalty + E.max(axis=1)
+    kdel = float(params.del_penalty)
+    nodes, scores = np.zeros(1, np.int32), np.zeros(1)
+    for i in range(E.shape[0]):
+        om_n, om_s = _children(lex, nodes, scores)  # one omitted letter before touch i
+        cand_n = np.concatenate([nodes, om_n])
+        cand_s = np.concatenate([scores, om_s + kdel])
+        cand_n, cand_s = _prune(cand_n, cand_s, cfg.beam, 8 * cfg.max_tokens)
+        m_n, m_s = _children(lex, cand_n, cand_s)
+        m_s = m_s + E[i, lex.key[m_n]]
+        nodes, scores = scratch.dedupe(np.concatenate([m_n, cand_n]), np.concatenate([m_s, cand_s + ins[i]]))
+        nodes, scores = _prune(nodes, scores, cfg.beam, cfg.max_tokens)
+    om_n, om_s = _children(lex, nodes, scores)  # an omission at the word's end
+    nodes = np.concatenate([nodes, om_n])
+    scores = np.concatenate([scores, om_s + kdel]) + lex.end_lp[nodes]
+    fin = np.isfinite(scores)
+    nodes, scores = scratch.dedupe(nodes[fin], scores[fin])
+    if len(scores) > cfg.nbest:
+        idx = np.argpartition(-scores, cfg.nbest - 1)[:cfg.nbest]
+        nodes, scores = nodes[idx], scores[idx]
+    order = np.argsort(-scores, kind="stable")
+    return lex.word_of[nodes[order]], scores[order]
+
+
+def search_word_reference(lex: Lexicon, E: np.ndarray, params: DecoderParams, cfg: SearchConfig
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """The same search written as plain Python loops: the straightforward baseline and a cross-check."""
+    ins = [params.ins_penalty + float(row.max()) for row in E]
+    kdel = float(params.del_penalty)
+    first, count, lpc, key = lex.first_child.tolist(), lex.n_children.tolist(), lex.lpc.tolist(), lex.key.tolist()
+
+    def prune(tok: dict[int, float], cap: int) -> dict[int, float]:
+        if not tok:
+            return tok
+        best = max(tok.values())
+        kept = [(s, n) for n, s in tok.items() if s >= best - cfg.beam]
+        if len(kept) > cap:
+            kept.sort(reverse=True)
+            kept = kept[:cap]
+        return {n: s for s, n in kept}
+
+    tokens = {0: 0.0}
+    for i in range(E.shape[0]):
+        row = E[i].tolist()
+        cand = dict(tokens)
+        for n, s in tokens.items():
+            for c in range(first[n], first[n] + count[n]):
+                v = s + lpc[c] + kdel
+                if v > cand.get(c, -math.inf):
+                    cand[c] = v
+        cand = prune(cand, 8 * cfg.max_tokens)
+        nxt: dict[int, float] = {}
+        for n, s in cand.items():
+            v = s + ins[i]
+            if v > nxt.get(n, -math.inf):
+                nxt[n] = v
+            for c in range(first[n], first[n] + count[n]):
+                v = s + lpc[c] + row[key[c]]
+                if v > nxt.get(c, -math.inf):
+                    nxt[c] = v
+        tokens = prune(nxt, cfg.max_tokens)
+    final: dict[int, float] = {}
+    for n, s in tokens.items():
+        for m, v in [(n, s)] + [(c, s + lpc[c] + kdel) for c in range(first[n], first[n] + count[n])]:
+            v += float(lex.end_lp[m])
+            if v > final.get(m, -math.inf):
+                final[m] = v
+    best = sorted(((s, n) for n, s in final.items() if math.isfinite(s)), reverse=True)[:cfg.nbest]
+    return (np.array([lex.word_of[n] for _, n in best], np.int32), np.array([s for s, _ in best]))
+
+
+def levenshtein(a: str, b: str) -> int:
+    if len(a) < len(b):
+        a, b = b, a
+    prev = list(range(len(b) + 1))
+    for i, ca in enumerate(a, 1):
+        cur = [i]
+        for j, cb in enumerate(b, 1):
+            cur.append(min(prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (ca != cb)))
+        prev = cur
+    return prev[-1]
+
+
+def cer(stimulus: str, text: str) -> float:
+    """Levenshtein(stimulus, text) / |stimulus|, case-insensitive (the keyboards have no shift)."""
+    s = stimulus.lower()
+    return levenshtein(s, text.lower()) / max(len(s), 1)
+
+
+class Decoder:
+    """Decoder bound to a key map, language models and lexicon; `decode_phrase` per phrase."""
+
+    def __init__(self, keymap: KeyMap, lms: LMBundle, lexicon: Lexicon, search: SearchConfig | None = None,
+                 reference: bool = False):
+        self.keymap, self.lms, self.lex = keymap, lms, lexicon
+        self.cfg = search or SearchConfig()
+        self.reference = reference
+        self.words = lexicon.words.tolist()
+        self.word_set = set(self.words)
+        self._scratch = _Scratch(lexicon.n_nodes)
+        self._wlm_cache: dict[tuple, float] = {}
+        self._clm_cache: dict[str, float] = {}
+
+    # --- preparation (parameter independent) --------------------------------------------------------
+    def prepare(self, group: tuple, stimulus: str, xy_m: np.ndarray) -> PreparedPhrase:
+        labels = self.keymap.classify(xy_m)
+        typed = "".join(self.keymap.char_of(lab) for lab in labels)
+        ph = PreparedPhrase(group=group, stimulus=stimulus, typed=typed)
+        start = 0
+        xy_mm = np.asarray(xy_m, dtype=float) * 1000.0
+        for i, lab in enumerate(labels + [None]):
+            if lab is None or lab in DELIMITER_LABELS:
+                delim = "" if lab is None else self.keymap.char_of(lab)
+                if i > start:
+                    ph.words.append(Word(xy_mm[start:i], "".join(labels[start:i]), delim))
+                elif ph.words:
+                    ph.words[-1].delimiter += delim
+                else:
+                    ph.leading += delim
+                start = i + 1
+        return ph
+
+    # --- scoring ---------------------------------------------------------------------------------
+    def _word_lp(self, ctx: tuple[str, ...], w: str) -> float:
+        key = ctx + (w,)
+        v = self._wlm_cache.get(key)
+        if v is None:
+            v = self.lms.word.logprob(ctx, w)
+            if len(self._wlm_cache) > 200_000:
+                self._wlm_cache.clear()
+            self._wlm_cache[key] = v
+        return v
+
+    def _char_lp(self, w: str) -> float:
+        v = self._clm_cache.get(w)
+        if v is None:
+            v = self.lms.char.sentence_logprob(list(w))
+            self._clm_cache[w] = v
+        return v
+
+    def candidates(self, word: Word, params: DecoderParams) -> tuple[list[str], np.ndarray]:
+        E = touch_loglik(word.xy_mm, self.keymap.letter_centers_mm, params.var_x_mm2, params.var_y_mm2)
+        if self.reference:
+            ids, scores = search_word_reference(self.lex, E, params, self.cfg)
+        else:
+            ids, scores = search_word(self.lex, E, params, self.cfg, self._scratch)
+        cands = [self.words[i] for i in ids]
+        lit = word.literal
+        if self.cfg.literal_candidate and lit not in cands and set(lit) <= self.keymap.letters:
+            li = self.keymap.letter_index
+            s = float(sum(E[i, li[c]] for i, c in enumerate(lit))) + self._char_lp(lit)
+            cands.append(lit)
+            scores = np.append(scores, s)
+        return cands, np.asarray(scores, dtype=float)
+
+    def decode_word(self, word: Word, ctx: tuple[str, ...], params: DecoderParams) -> str:
+        cands, scores = self.candidates(word, params)
+        if not cands:
+            return word.literal
+        if len(cands) == 1:
+            return cands[0]
+        post = np.exp(scores - scores.max())
+        post /= post.sum()
+        lw = np.array([self._word_lp(ctx, c) for c in cands])
+        pw = np.exp(lw - lw.max())
+        pw /= pw.sum()
+        return cands[int(np.argmax(params.lam * post + (1.0 - params.lam) * pw))]
+
+    def decode_prepared(self, ph: PreparedPhrase, params: DecoderParams) -> str:
+        out = [ph.leading]
+        order = self.lms.word.order
+        history: list[str] = [BOS]
+        for w in ph.words:
+            ctx = tuple(history[-(order - 1):]) if order > 1 else ()
+            dec = self.decode_word(w, ctx, params)
+            out.append(dec + w.delimiter)
+            history.append(dec)
+            if any(c in SENTENCE_END for c in w.delimiter):
+                history = [BOS]
+        return "".join(out)
+
+
+__all__ = ["DOMAINS", "Decoder", "DecoderParams", "PreparedPhrase", "SearchConfig", "cer", "levenshtein",
+           "search_word", "search_word_reference", "touch_loglik", "EOS", "SPACE"]

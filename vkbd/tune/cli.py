@@ -1,0 +1,57 @@
+"""`vkbd tune decoder`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+tune_app = typer.Typer(no_args_is_help=True, add_completion=False, pretty_exceptions_enable=False)
+
+
+@tune_app.callback()
+def _group() -> None:
+    """Tune decoder parameters."""  # a callback keeps this a command group even with a single command
+
+
+@tune_app.command("decoder")
+def tune_decoder_command(
+    traces: Path = typer.Argument(..., help="traces to tune on (e.g. the model's, docs/traces.md)"),
+    eval_traces: Optional[Path] = typer.Option(None, "--eval", help="traces to score the chosen parameters on"),
+    iterations: int = typer.Option(96, "--iterations", help="total evaluations (rounds of --parallel points)"),
+    parallel: int = typer.Option(8, "--parallel", help="points per round, ask(n_points=..., strategy='cl_min')"),
+    workers: Optional[int] = typer.Option(None, "--workers", help="worker processes (default: min(parallel, CPUs))"),
+    baseline_random: int = typer.Option(0, "--baseline-random", help="also score N random parameter sets"),
+    seed: int = typer.Option(0, "--seed", help="optimizer / random-baseline seed"),
+    output: Path = typer.Option(Path("tune-decoder"), "-o", "--output", help="output directory"),
+    resume: bool = typer.Option(False, "--resume", help="continue from OUTPUT/history.csv"),
+    layout: Optional[Path] = typer.Option(None, "--layout", help="layout JSON (default: the shipped default)"),
+    lm: Optional[Path] = typer.Option(None, "--lm", help="language-model dir (default: built-in)"),
+) -> None:
+    """Tune the decoder's five parameters by Bayesian optimisation (mean CER_corr)."""
+    from vkbd.decode.session import Session, SessionSpec
+    from vkbd.errors import VkbdError
+    from vkbd.tune.tuner import TuneConfig, tune
+
+    if workers is not None and workers < 1:
+        raise VkbdError(f"--workers must be at least 1, got {workers}")
+    common = dict(lm_dir=str(lm) if lm else None, layout=str(layout) if layout else None)
+    spec = SessionSpec(traces=str(traces), **common)
+    eval_spec = SessionSpec(traces=str(eval_traces), **common) if eval_traces else None
+    # Load once here so bad traces / layouts / models fail fast with one line, before workers start.
+    Session(spec)
+    if eval_spec is not None:
+        Session(eval_spec)
+    cfg = TuneConfig(iterations=iterations, parallel=parallel, workers=workers, seed=seed,
+                     baseline_random=baseline_random, resume=resume)
+    res = tune(spec, cfg, output, eval_spec, log=lambda s: typer.echo(s, err=True))
+    s = res.timings
+    typer.echo(f"best CER_corr {100 * res.best_cer_corr:.2f} % with {res.best.model_dump()} -> {output}/best.json")
+    if "eval" in s:
+        typer.echo(f"on {s['eval']['traces']}: tuned {100 * s['eval']['tuned_cer_corr']:.2f} %, "
+                   f"default {100 * s['eval']['default_cer_corr']:.2f} %")
+    if "random_baseline" in s:
+        rb = s["random_baseline"]
+        typer.echo(f"random baseline ({rb['n']} sets): best quarter mean {100 * rb['best_quarter_mean_cer_corr']:.2f} %, "
+                   f"tuned wins {100 * rb['win_rate_vs_best_quarter']:.1f} % of pairwise comparisons")
