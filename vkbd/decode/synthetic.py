@@ -22,6 +22,7 @@ class SyntheticConfig:
 
     sigma_mm: float = 4.0
     space_sigma_x_mm: float = 20.0
+    space_sigma_y_mm: float | None = None  # default: sigma_mm
     p_insert: float = 0.0   # chance of an extra touch on a neighbouring key after a character
     p_omit: float = 0.0     # chance a letter is not touched at all
     seed: int = 0
@@ -66,8 +67,10 @@ def synthesize(phrases: list[str], keymap: KeyMap, cfg: SyntheticConfig = Synthe
             c = keymap.centers_m[keymap.index[lab]]
             if lab in keymap.letters and rng.random() < cfg.p_omit:
                 continue
-            sx = cfg.space_sigma_x_mm if lab == SPACE else cfg.sigma_mm
-            touches.append((lab, c[0] + rng.normal(0, sx / 1000), c[1] + rng.normal(0, cfg.sigma_mm / 1000)))
+            sx, sy = cfg.sigma_mm, cfg.sigma_mm
+            if lab == SPACE:
+                sx, sy = cfg.space_sigma_x_mm, cfg.space_sigma_y_mm or cfg.sigma_mm
+            touches.append((lab, c[0] + rng.normal(0, sx / 1000), c[1] + rng.normal(0, sy / 1000)))
             if lab in keymap.letters and rng.random() < cfg.p_insert:
                 d = ((keymap.letter_centers_mm - c * 1000) ** 2).sum(1)
                 near = letters[int(np.argsort(d)[1 + rng.integers(0, 3)])]

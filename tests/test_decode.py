@@ -1,0 +1,259 @@
+"""Decoder: touch model, trie search, LM combination, trace errors, CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from vkbd.decode.decoder import (Decoder, DecoderParams, SearchConfig, Word, cer, levenshtein, search_word,
+                                 search_word_reference, touch_loglik, _Scratch)
+from vkbd.decode.lexicon import cached_lexicon, compile_lexicon
+from vkbd.decode.synthetic import SyntheticConfig, hex_qwerty_keymap, synthesize
+from vkbd.decode.traces import load_phrases
+from vkbd.errors import VkbdError
+from vkbd.lm import load_lms
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    d = tmp_path_factory.mktemp("vkbd-cache")
+    mp = pytest.MonkeyPatch()
+    mp.setenv("VKBD_CACHE_DIR", str(d))
+    yield d
+    mp.undo()
+
+
+@pytest.fixture(scope="module")
+def keymap():
+    return hex_qwerty_keymap()
+
+
+@pytest.fixture(scope="module")
+def decoder(cache, keymap):
+    lms = load_lms()  # default models, built into the temp cache on first use
+    return Decoder(keymap, lms, cached_lexicon(lms, keymap.letter_labels))
+
+
+def touches_for(keymap, text: str, offsets: dict[int, tuple[float, float]] | None = None) -> np.ndarray:
+    """Key-centre touches for `text` (metres), optionally displaced (mm) at some indices."""
+    pts = []
+    for i, ch in enumerate(text):
+        c = keymap.centers_m[keymap.index["space" if ch == " " else ch]].copy()
+        if offsets and i in offsets:
+            c = c + np.array(offsets[i]) / 1000.0
+        pts.append(c)
+    return np.array(pts)
+
+
+def decode_text(decoder, text_touched: str, params=DecoderParams(), stimulus: str = "x"):
+    ph = decoder.prepare(("t", "p", "c", 0, 0), stimulus, touches_for(decoder.keymap, text_touched))
+    return decoder.decode_prepared(ph, params)
+
+
+def test_noiseless_touches_decode_to_stimulus(decoder):
+    p = DecoderParams(lam=0.9)
+    for phrase in ["the quick brown fox jumps over the lazy dog", "my watch fell in the water",
+                   "prevailing wind from the east", "never too rich and never too thin", "breathing is difficult"]:
+        assert decode_text(decoder, phrase, p) == phrase
+
+
+def test_swapped_neighbouring_key_is_corrected_by_the_lm(decoder, keymap):
+    # the 'w' of "watch" lands 15 mm towards 'q' (pitch 25.4 mm): the nearest key is 'q'
+    q, w = (keymap.centers_m[keymap.index[k]] for k in "qw")
+    off = tuple((q - w) / np.linalg.norm(q - w) * 15.0)
+    text = "my watch fell in the water"
+    ph = decoder.prepare(("t", "p", "c", 0, 0), text, touches_for(keymap, text, {3: off}))
+    assert ph.typed == "my qatch fell in the water"
+    for lam in (0.5, 0.7):
+        assert decoder.decode_prepared(ph, DecoderParams(lam=lam)) == text
+
+
+def test_extra_touch_recovered_with_insertion_penalty(decoder):
+    strict = DecoderParams(ins_penalty=-20, del_penalty=-20, lam=0.9)
+    lenient = DecoderParams(ins_penalty=-3, del_penalty=-20, lam=0.9)
+    typed = "the quick brownm fox"  # an extra 'm' touch
+    assert decode_text(decoder, typed, lenient) == "the quick brown fox"
+    assert decode_text(decoder, typed, strict) != "the quick brown fox"
+
+
+def test_missing_touch_recovered_with_deletion_penalty(decoder):
+    strict = DecoderParams(ins_penalty=-20, del_penalty=-20, lam=0.9)
+    lenient = DecoderParams(ins_penalty=-20, del_penalty=-3, lam=0.9)
+    typed = "the quick bown fox"  # the 'r' was never touched
+    assert decode_text(decoder, typed, lenient) == "the quick brown fox"
+    assert decode_text(decoder, typed, strict) != "the quick brown fox"
+
+
+def test_vectorised_search_matches_reference(decoder, keymap):
+    rng = np.random.default_rng(3)
+    p = DecoderParams(ins_penalty=-6, del_penalty=-7, var_x_mm2=14.0, var_y_mm2=9.0)
+    cfg = SearchConfig(beam=10.0, max_tokens=64, nbest=8)
+    scratch = _Scratch(decoder.lex.n_nodes)
+    for w in ["hello", "keyboard", "a", "water", "difficult", "zz"]:
+        xy = touches_for(keymap, w) * 1000 + rng.normal(0, 4, size=(len(w), 2))
+        E = touch_loglik(xy, keymap.letter_centers_mm, p.var_x_mm2, p.var_y_mm2)
+        ids_v, sc_v = search_word(decoder.lex, E, p, cfg, scratch)
+        ids_r, sc_r = search_word_reference(decoder.lex, E, p, cfg)
+        assert ids_v.tolist() == ids_r.tolist()
+        np.testing.assert_allclose(sc_v, sc_r, rtol=1e-9)
+    assert np.isneginf(scratch.best).all()  # scratch buffer left clean
+
+
+def test_trie_char_scores_equal_char_lm(decoder):
+    lex, lms = decoder.lex, decoder.lms
+    words = lex.words.tolist()
+    for w in ["the", "keyboard", "zebra"]:
+        node, total = 0, 0.0
+        for ch in w:
+            lo = lex.first_child[node]
+            kids = range(lo, lo + lex.n_children[node])
+            node = next(c for c in kids if decoder.keymap.letter_labels[lex.key[c]] == ch)
+            total += lex.lpc[node]
+        total += lex.end_lp[node]
+        assert words[lex.word_of[node]] == w
+        assert total == pytest.approx(lms.char.sentence_logprob(list(w)), abs=1e-9)
+
+
+def test_touch_model_is_a_normalised_density():
+    centers = np.array([[0.0, 0.0]])
+    g = np.linspace(-40, 40, 401)
+    xx, yy = np.meshgrid(g, g)
+    E = touch_loglik(np.c_[xx.ravel(), yy.ravel()], centers, 9.0, 16.0)
+    assert np.exp(E).sum() * (g[1] - g[0]) ** 2 == pytest.approx(1.0, rel=1e-3)
+
+
+def test_lexicon_only_keeps_spellable_words(keymap, decoder):
+    lex = compile_lexicon(["abc", "ab", "a-b", "caf\u00e9", "don't"], keymap.letter_labels, decoder.lms.char)
+    assert sorted(lex.words.tolist()) == ["ab", "abc", "don't"]
+    assert (lex.word_of >= 0).sum() == 3
+
+
+def test_cer_and_levenshtein():
+    assert levenshtein("kitten", "sitting") == 3
+    assert levenshtein("", "abc") == 3
+    assert cer("Hello World", "hello world") == 0.0
+    assert cer("abcd", "abed") == 0.25
+
+
+def test_synthetic_traces_decode_well(decoder, keymap, tmp_path):
+    phrases = ["my watch fell in the water", "the quick brown fox jumps over the lazy dog",
+               "we are subjects and must obey", "this is a very good idea", "prevailing wind from the east",
+               "never too rich and never too thin", "breathing is difficult", "i can see the rings on saturn"]
+    df = synthesize(phrases, keymap, SyntheticConfig(sigma_mm=7.0, space_sigma_y_mm=3.0, seed=1))
+    assert set(df.columns) >= {"dataset", "participant", "condition", "phrase_id", "repeat", "stimulus",
+                               "touch_index", "t_ms", "x_m", "y_m", "key", "intended", "hand"}
+    raw, corr = [], []
+    for p in load_phrases(_csv(df, tmp_path / "t.csv")):
+        ph = decoder.prepare(p.group, p.stimulus, p.xy_m)
+        raw.append(cer(p.stimulus, ph.typed))
+        corr.append(cer(p.stimulus, decoder.decode_prepared(ph, DecoderParams(lam=0.8, var_x_mm2=25, var_y_mm2=25))))
+    assert np.mean(raw) > 0.05  # the noise does make errors...
+    assert np.mean(corr) < 0.5 * np.mean(raw)  # ...and the decoder removes most of them
+
+
+def _csv(df: pd.DataFrame, path: Path) -> Path:
+    df.to_csv(path, index=False)
+    return path
+
+
+# --- bad input --------------------------------------------------------------------------------------
+@pytest.fixture()
+def good_df(keymap):
+    return synthesize(["hello world", "good day"], keymap, SyntheticConfig(seed=0))
+
+
+def test_missing_columns_are_named(good_df, tmp_path):
+    p = _csv(good_df.drop(columns=["x_m", "stimulus"]), tmp_path / "t.csv")
+    with pytest.raises(VkbdError, match=r"missing columns stimulus, x_m"):
+        load_phrases(p)
+
+
+def test_nan_touch_names_row_and_column(good_df, tmp_path):
+    df = good_df.copy()
+    df.loc[3, "y_m"] = np.nan
+    with pytest.raises(VkbdError, match=r"row 5: column y_m is not a finite number"):
+        load_phrases(_csv(df, tmp_path / "t.csv"))
+
+
+def test_phrase_without_touches(good_df, tmp_path):
+    extra = good_df.iloc[[0]].copy()
+    extra[["touch_index", "x_m", "y_m", "t_ms", "key", "intended", "hand"]] = np.nan
+    extra["phrase_id"] = 7
+    df = pd.concat([good_df, extra], ignore_index=True)
+    with pytest.raises(VkbdError, match=r"phrase 7 .* has no touches"):
+        load_phrases(_csv(df, tmp_path / "t.csv"))
+
+
+def test_repeat_column_optional(good_df, tmp_path):
+    phrases = load_phrases(_csv(good_df.drop(columns=["repeat"]), tmp_path / "t.csv"))
+    assert [p.group[4] for p in phrases] == [0, 0]
+
+
+@pytest.mark.parametrize("bad, name", [({"ins_penalty": -1}, "ins_penalty"), ({"del_penalty": -21}, "del_penalty"),
+                                        ({"var_x_mm2": 5.0}, "var_x_mm2"), ({"var_y_mm2": 30}, "var_y_mm2"),
+                                        ({"lam": 0.95}, "lam"), ({"kappa": 1}, "kappa")])
+def test_parameters_outside_domain(bad, name):
+    with pytest.raises(VkbdError, match=rf"parameter {name}"):
+        DecoderParams.parse(bad)
+
+
+# --- CLI ----------------------------------------------------------------------------------------------
+def _cli_available() -> bool:
+    r = subprocess.run([sys.executable, "-c", "import vkbd.cli"], capture_output=True, cwd=REPO)
+    return r.returncode == 0
+
+
+cli = pytest.mark.skipif(not _cli_available(), reason="vkbd.cli does not import yet (other modules missing)")
+
+
+def _run(args, cache):
+    import os
+
+    env = dict(os.environ, VKBD_CACHE_DIR=str(cache))
+    return subprocess.run([sys.executable, "-m", "vkbd", *args], capture_output=True, text=True, env=env, cwd=REPO)
+
+
+def _assert_one_line_error(r, *fragments):
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, r.stderr
+    for f in fragments:
+        assert f in lines[0]
+
+
+@cli
+def test_cli_decode_writes_csv(good_df, tmp_path, cache):
+    src = _csv(good_df, tmp_path / "t.csv")
+    out = tmp_path / "dec.csv"
+    r = _run(["decode", str(src), "-o", str(out)], cache)
+    assert r.returncode == 0, r.stderr
+    df = pd.read_csv(out)
+    assert list(df.columns[:5]) == ["dataset", "participant", "condition", "phrase_id", "repeat"]
+    assert {"decoded", "cer_corr", "typed", "cer"} <= set(df.columns)
+    assert "CER_corr" in r.stdout
+
+
+@cli
+def test_cli_errors(good_df, tmp_path, cache):
+    bad = _csv(good_df.drop(columns=["touch_index"]), tmp_path / "bad.csv")
+    out = tmp_path / "never.csv"
+    _assert_one_line_error(_run(["decode", str(bad), "-o", str(out)], cache), "bad.csv", "touch_index")
+    assert not out.exists()
+    params = tmp_path / "p.json"
+    params.write_text(json.dumps({"lam": 2.0}))
+    good = _csv(good_df, tmp_path / "good.csv")
+    _assert_one_line_error(_run(["decode", str(good), "--params", str(params)], cache), "p.json", "lam")
+    _assert_one_line_error(_run(["decode", str(tmp_path / "nope.csv")], cache), "nope.csv", "not found")
+    _assert_one_line_error(_run(["lm", "build", str(tmp_path / "nope.txt"), "-o", str(tmp_path / "lm")], cache),
+                           "nope.txt")
+    _assert_one_line_error(_run(["tune", "decoder", str(good), "--iterations", "0", "-o", str(tmp_path / "tu")],
+                                cache), "--iterations")
