@@ -11,6 +11,14 @@ from typing import Iterator
 _PKG = Path(__file__).resolve().parent
 
 
+def _publish(tmp: str | Path, path: Path) -> None:
+    """Give the temp file ordinary permissions (mkstemp makes it 0600), then rename it into place."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    os.replace(tmp, path)
+
+
 def _data_dir(name: str) -> Path:
     installed = _PKG / "_data" / name  # wheel: force-included by pyproject
     if installed.is_dir():
@@ -58,7 +66,7 @@ def atomic_write(path: str | Path, mode: str = "w") -> Iterator:
     try:
         with open(tmp, mode) as fh:
             yield fh
-        os.replace(tmp, path)
+        _publish(tmp, path)
     except BaseException:
         try:
             os.unlink(tmp)
@@ -76,7 +84,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     os.close(fd)
     try:
         yield Path(tmp)
-        os.replace(tmp, path)
+        _publish(tmp, path)
     except BaseException:
         try:
             os.unlink(tmp)

@@ -1,0 +1,59 @@
+"""`vkbd layout validate|compile|show`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from vkbd.layout.io import load_layout
+from vkbd.paths import atomic_write
+
+layout_app = typer.Typer(no_args_is_help=True)
+
+
+@layout_app.command("validate")
+def validate(layout: Path = typer.Argument(..., help="layout JSON file")) -> None:
+    """Check a layout; prints one line per problem and exits 2 if there are any."""
+    lay = load_layout(layout)
+    typer.echo(f"{layout}: ok — {lay.name}, {len(lay.keys)} keys, min key-centre distance "
+               f"{lay.min_center_distance() * 1000:.1f} mm")
+
+
+@layout_app.command("compile")
+def compile_(layout: Path = typer.Argument(..., help="layout JSON file"),
+             output: Path = typer.Option(..., "-o", "--output", help="MJCF file to write"),
+             condition: str = typer.Option("mid-air", "--condition", help="mid-air | surface")) -> None:
+    """Compile the layout with the arm into a MuJoCo MJCF model."""
+    from vkbd.model.compile import build_spec, check_condition
+
+    check_condition(condition)
+    spec = build_spec(load_layout(layout), condition)  # type: ignore[arg-type]
+    spec.compile()
+    xml = spec.to_xml()
+    with atomic_write(output) as fh:
+        fh.write(xml)
+    typer.echo(f"wrote {output} ({condition})")
+
+
+@layout_app.command("show")
+def show(layout: Path = typer.Argument(..., help="layout JSON file"),
+         output: Path = typer.Option(Path("layout.png"), "-o", "--output", help="PNG/SVG/PDF to write")) -> None:
+    """Draw the layout (key outlines and labels, axes in metres)."""
+    from vkbd.layout.draw import save_layout_figure
+
+    save_layout_figure(load_layout(layout), output)
+    typer.echo(f"wrote {output}")
+
+
+@layout_app.command("schema")
+def schema(output: Path = typer.Option(Path("docs/layout.schema.json"), "-o", "--output")) -> None:
+    """Export the layout JSON Schema."""
+    import json
+
+    from vkbd.layout.schema import Layout
+
+    with atomic_write(output) as fh:
+        json.dump(Layout.model_json_schema(), fh, indent=2)
+        fh.write("\n")
+    typer.echo(f"wrote {output}")

@@ -1,0 +1,74 @@
+"""`vkbd train`: SAC with the two-stage curriculum; checkpoints, --resume, Ctrl-C saves."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from vkbd.errors import VkbdError
+
+
+def train_command(
+    condition: str = typer.Option("mid-air", "--condition", help="mid-air | surface"),
+    stage: str = typer.Option("all", "--stage", help="1 | 2 | all"),
+    steps: Optional[int] = typer.Option(None, "--steps", help="env steps per stage (default: 600k stage 1, 400k stage 2)"),
+    layout: Optional[Path] = typer.Option(None, "--layout", help="layout JSON (default: the study keyboard)"),
+    corpus: Optional[Path] = typer.Option(None, "--corpus", help="stage-2 text (default: built-in corpus)"),
+    resume: bool = typer.Option(False, "--resume", help="continue the run in --out from its checkpoint"),
+    out: Optional[Path] = typer.Option(None, "--out", help="run directory (default: runs/<condition>)"),
+    seed: int = typer.Option(0, "--seed"),
+    n_envs: int = typer.Option(16, "--n-envs", help="arms stepped together in one process"),
+    gradient_steps: int = typer.Option(2, "--gradient-steps", help="SAC updates per vector step of n-envs env steps"),
+    init_from: Optional[Path] = typer.Option(None, "--init-from", help="start from another run's checkpoint (e.g. a stage-1 run)"),
+    checkpoint_every: float = typer.Option(300.0, "--checkpoint-every", help="seconds between checkpoints"),
+    threads: int = typer.Option(1, "--threads", help="torch threads"),
+    export: Optional[Path] = typer.Option(None, "--export", help="also copy the final policy here (e.g. policies/mid-air)"),
+) -> None:
+    """Train a typing policy; the actor-only policy lands in OUT/policy (actor.safetensors + metadata.json)."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from vkbd.model.compile import check_condition
+    from vkbd.paths import default_layout_path
+    from vkbd.train.sac import TrainConfig, train
+
+    check_condition(condition)
+    stages = {"1": [1], "2": [2], "all": [1, 2]}.get(stage)
+    if stages is None:
+        raise VkbdError(f"--stage: expected 1, 2 or all, got {stage!r}")
+    if steps is not None and steps <= 0:
+        raise VkbdError(f"--steps must be positive, got {steps}")
+    if stages == [2] and init_from is None and not resume:
+        raise VkbdError("--stage 2 needs --init-from DIR (a stage-1 run) or --resume")
+    if corpus is not None and not corpus.is_file():
+        raise VkbdError(f"--corpus: {corpus}: file not found")
+    if init_from is not None and not (init_from / "checkpoint" / "nets.pt").is_file():
+        raise VkbdError(f"--init-from: {init_from} holds no checkpoint")
+    defaults = TrainConfig().steps
+    cfg = TrainConfig(
+        condition=condition, stages=stages,
+        steps={s: (steps if steps is not None else defaults[s]) for s in (1, 2)},
+        layout=str(layout or default_layout_path()), corpus=str(corpus) if corpus else None,
+        out=str(out or Path("runs") / condition), seed=seed, n_envs=n_envs, gradient_steps=gradient_steps,
+        init_from=str(init_from) if init_from else None, checkpoint_every_s=checkpoint_every, torch_threads=threads,
+    )
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  TextColumn("{task.fields[info]}")) as progress:
+        try:
+            state = train(cfg, resume=resume, progress=progress)
+        except KeyboardInterrupt:
+            progress.stop()
+            typer.echo(f"interrupted; checkpoint saved. Continue with: vkbd train --resume --out {cfg.out} "
+                       f"--condition {condition} --stage {stage}", err=True)
+            raise typer.Exit(130)
+    policy_dir = Path(cfg.out) / "policy"
+    if export is not None:
+        export.mkdir(parents=True, exist_ok=True)
+        for f in policy_dir.iterdir():
+            shutil.copy2(f, export / f.name)
+    for s, done in state["stage_done"].items():
+        typer.echo(f"stage {s}: {done['steps']} steps, tolerance {done['tolerance_m'] * 1000:.1f} mm, "
+                   f"success {done['success_rate']:.1%}")
+    typer.echo(f"policy: {policy_dir}" + (f" (copied to {export})" if export else ""))
