@@ -1,0 +1,205 @@
+"""The `vkbd score` pipeline without I/O side effects: read, validate, pair conditions, score, draw.
+
+Everything is computed in memory and returned; the CLI writes files only after this has succeeded,
+so a bad input never leaves half an output behind.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import pandas as pd
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from vkbd.errors import VkbdError
+from vkbd.score import references as refs
+from vkbd.score.readers import Dataset, parse_map, read_dataset
+from vkbd.score.stats import BootstrapConfig, MetricScore, score_against_reference, score_against_users
+
+
+class ScoreConfig(BaseModel):
+    """Options of one `vkbd score` run (validated before any file is read)."""
+
+    model_config = ConfigDict(extra="forbid")
+    model_traces: Path
+    users: Path | None = None
+    references: list[str] = Field(default_factory=list)
+    by: Literal["none", "condition"] = "none"
+    mapping: list[str] = Field(default_factory=list)
+    layout: Path | None = None
+    bootstrap: int = Field(2000, ge=100, le=100_000)
+    seed: int = 0
+    figures: bool = True
+
+    @field_validator("references")
+    @classmethod
+    def _unique(cls, v: list[str]) -> list[str]:
+        if len(set(v)) != len(v):
+            raise ValueError("each --reference may be given once")
+        return v
+
+
+@dataclass
+class InputInfo:
+    role: str
+    path: str
+    sha256: str
+    n_rows: int
+    form: str
+    n_phrases: int
+    n_participants: int
+    skipped_participants: list[str]
+    n_unusable_phrases: int
+    mapped: dict[str, str]
+
+
+@dataclass
+class ScoreResult:
+    rows: list[MetricScore]
+    inputs: list[InputInfo]
+    warnings: list[str]
+    figures: dict[str, tuple[str, bytes]] = field(default_factory=dict)
+    references: list[refs.Reference] = field(default_factory=list)
+    command: str = ""
+
+
+def _info(ds: Dataset) -> InputInfo:
+    return InputInfo(role=ds.role, path=str(ds.path), sha256=ds.sha256, n_rows=ds.n_rows, form=ds.form,
+                     n_phrases=len(ds.phrases), n_participants=int(ds.phrases["participant"].nunique()),
+                     skipped_participants=ds.skipped_participants, n_unusable_phrases=ds.n_unusable_phrases,
+                     mapped=ds.mapped)
+
+
+def _single_condition(ds: Dataset) -> str:
+    """The one condition of a file, or an error naming them when it mixes conditions."""
+    counts = ds.phrases["condition"].value_counts().sort_index()
+    if len(counts) > 1:
+        listed = ", ".join(f"{c or '(empty)'} ({n} phrases)" for c, n in counts.items())
+        raise VkbdError(f"{ds.path}: mixed conditions: {listed}; pass --by condition to score each one")
+    return str(counts.index[0])
+
+
+def _subset(ds: Dataset, cond: str) -> tuple[pd.DataFrame, pd.DataFrame | None, pd.DataFrame | None]:
+    p = ds.phrases[ds.phrases["condition"] == cond]
+    t = ds.touches[ds.touches["condition"] == cond] if ds.touches is not None else None
+    i = ds.intervals[ds.intervals["condition"] == cond] if ds.intervals is not None else None
+    return p, t, i
+
+
+def run_score(cfg: ScoreConfig, layout=None) -> ScoreResult:
+    """Read both sides, pair them by condition, and compute the table (and the figures)."""
+    from vkbd.score.figures import FigureInput, build_figures
+
+    if cfg.users is None and not cfg.references:
+        raise VkbdError("give the user data to compare with: --users USERS.csv, or --reference NAME "
+                        f"(built in: {', '.join(refs.REFERENCES)})")
+    if cfg.users is not None and cfg.references:
+        raise VkbdError("--users and --reference exclude each other: score against one kind of user data")
+    if cfg.mapping and cfg.users is None:
+        raise VkbdError("--map renames columns of --users; there is no --users file")
+    references = [refs.get_reference(n) for n in cfg.references]
+    if len(references) > 1 and cfg.by != "condition":
+        raise VkbdError("several --reference options need --by condition (each is matched to its condition)")
+    mapping = parse_map(cfg.mapping)
+    bcfg = BootstrapConfig(n_resamples=cfg.bootstrap, seed=cfg.seed)
+
+    model = read_dataset(cfg.model_traces, "model")
+    users = read_dataset(cfg.users, "users", mapping) if cfg.users is not None else None
+    warnings = list(model.warnings) + (list(users.warnings) if users else [])
+
+    pairs: list[tuple[str, object]] = []  # (condition, users-or-reference)
+    if cfg.by == "condition":
+        if not model.has_condition:
+            raise VkbdError(f"{model.path}: --by condition, but the model traces have no condition column")
+        if users is not None:
+            if not users.has_condition:
+                raise VkbdError(f"{users.path}: --by condition, but the user data has no condition column"
+                                + (" (add one, or map one with --map condition=COLUMN)"))
+            ucond = set(users.conditions())
+            common = [c for c in model.conditions() if c in ucond]
+            if not common:
+                raise VkbdError(f"--by condition: no condition in common: model has "
+                                f"{', '.join(model.conditions())}; users have {', '.join(sorted(ucond))}")
+            for c in model.conditions():
+                if c not in ucond:
+                    warnings.append(f"condition {c!r}: no user data; not scored")
+            for c in sorted(ucond - set(model.conditions())):
+                warnings.append(f"condition {c!r}: user data but no model traces; not scored")
+            pairs = [(c, None) for c in common]
+        else:
+            by_cond = {r.condition: r for r in references}
+            for c in model.conditions():
+                if c in by_cond:
+                    pairs.append((c, by_cond[c]))
+                else:
+                    warnings.append(f"condition {c!r}: no --reference for it; not scored")
+            for c, r in by_cond.items():
+                if c not in model.conditions():
+                    warnings.append(f"--reference {r.name}: the model traces have no {c!r} phrases; not used")
+            if not pairs:
+                raise VkbdError(f"--by condition: the model traces' conditions ({', '.join(model.conditions())}) "
+                                f"match none of the references' ({', '.join(r.condition for r in references)})")
+    else:
+        mcond = _single_condition(model)
+        if users is not None:
+            ucond = _single_condition(users)
+            if model.has_condition and users.has_condition and mcond != ucond:
+                warnings.append(f"comparing model condition {mcond!r} with user condition {ucond!r}")
+            pairs = [(mcond, None)]
+        else:
+            r = references[0]
+            if model.has_condition and mcond != r.condition:
+                warnings.append(f"comparing model condition {mcond!r} with reference {r.name} ({r.condition})")
+            pairs = [(mcond, r)]
+
+    rows: list[MetricScore] = []
+    fig_inputs: list[FigureInput] = []
+    for cond, ref in pairs:
+        mp, mt, mi = _subset(model, cond)
+        if ref is None:
+            ucond = cond if cfg.by == "condition" else users.phrases["condition"].iloc[0]
+            up, ut, ui = _subset(users, ucond)
+            rows += score_against_users(cond, mp, up, bcfg)
+            fig_inputs.append(FigureInput(condition=cond, model_phrases=mp, users_phrases=up, users_label="users",
+                                          model_intervals=mi, users_intervals=ui, model_touches=mt,
+                                          users_touches=ut))
+        else:
+            rows += score_against_reference(cond, mp, ref, bcfg)
+            fig_inputs.append(FigureInput(
+                condition=cond, model_phrases=mp, users_phrases=None, users_label=ref.name,
+                reference_mean={k: m.mean for k, m in ref.metrics.items()},
+                reference_std={k: m.std for k, m in ref.metrics.items()},
+                model_intervals=mi, model_touches=mt))
+    for r in rows:
+        if r.note and not r.users_std_derived:
+            warnings.append(f"{r.condition or '(no condition)'} {r.label}: {r.note}")
+
+    figures = {}
+    if cfg.figures:
+        if layout is None:
+            layout = _load_layout(cfg.layout)
+        figures = build_figures(fig_inputs, layout)
+    inputs = [_info(model)] + ([_info(users)] if users else [])
+    return ScoreResult(rows=rows, inputs=inputs, warnings=warnings, figures=figures, references=references,
+                       command=" ".join(["vkbd"] + sys.argv[1:]) if sys.argv and "vkbd" in sys.argv[0] else "")
+
+
+def _load_layout(path: Path | None):
+    from vkbd.layout import load_layout
+    from vkbd.paths import default_layout_path
+
+    return load_layout(path or default_layout_path())
+
+
+def safe_name(s: str) -> str:
+    """A condition name made safe for a file name."""
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", s) or "all"
+
+
+def fmt(v: float, digits: int = 4) -> str:
+    return "n/a" if v is None or not math.isfinite(v) else f"{v:.{digits}g}"

@@ -1,0 +1,366 @@
+"""Read model traces and user datasets (per touch or per phrase) into one per-phrase table.
+
+Every problem is a `VkbdError` naming the file, the column and the CSV line, so that a user can fix
+the file (or pass `--map`) without reading our code. Reading never runs code: CSV via pandas, or
+Parquet via pyarrow; every cell is read as text first and converted explicitly.
+"""
+
+from __future__ import annotations
+
+import difflib
+import hashlib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from vkbd.errors import VkbdError
+from vkbd.metrics import cer, mean_iki_ms, wpm
+
+TOUCH_REQUIRED = ["participant", "phrase_id", "stimulus", "touch_index", "t_ms", "key"]
+TOUCH_OPTIONAL = ["dataset", "condition", "repeat", "x_m", "y_m", "intended", "hand"]
+PHRASE_REQUIRED = ["participant", "stimulus"]  # + text column + (duration_ms | wpm)
+PHRASE_TEXT = ("transcribed", "typed")  # users write `transcribed`; `vkbd simulate` writes `typed`
+PHRASE_OPTIONAL = ["dataset", "condition", "phrase_id", "repeat", "iki_ms", "n_touches"]
+SPACE = "space"
+
+# Columns of the per-phrase table every later stage works on.
+PHRASE_COLUMNS = ["dataset", "participant", "condition", "phrase_id", "repeat", "stimulus", "typed",
+                  "duration_ms", "wpm", "cer", "iki_ms", "usable"]
+
+
+@dataclass
+class Dataset:
+    """One input file, reduced to per-phrase metrics (+ the touches when the file has them)."""
+
+    path: Path
+    role: str  # "model" or "users"
+    form: str  # "per-touch" or "per-phrase"
+    n_rows: int
+    sha256: str
+    phrases: pd.DataFrame  # PHRASE_COLUMNS; cer a fraction
+    touches: pd.DataFrame | None = None  # participant, condition, x_m, y_m, target, t_ms (per-touch only)
+    intervals: pd.DataFrame | None = None  # participant, condition, iki_ms: every successive interval
+    has_condition: bool = False
+    mapped: dict[str, str] = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+    skipped_participants: list[str] = field(default_factory=list)
+    n_unusable_phrases: int = 0
+
+    @property
+    def has_coordinates(self) -> bool:
+        return self.touches is not None and len(self.touches) > 0
+
+    def conditions(self) -> list[str]:
+        return sorted(self.phrases["condition"].unique().tolist())
+
+
+def sha256_of(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def parse_map(items: list[str] | None) -> dict[str, str]:
+    """`--map new=old` options -> {old: new}; `new` must be a column name of our forms."""
+    known = set(TOUCH_REQUIRED + TOUCH_OPTIONAL + PHRASE_REQUIRED + list(PHRASE_TEXT) + PHRASE_OPTIONAL
+                + ["duration_ms", "wpm"])
+    out: dict[str, str] = {}
+    targets: set[str] = set()
+    for item in items or []:
+        if item.count("=") != 1 or not all(p.strip() for p in item.split("=")):
+            raise VkbdError(f"--map {item!r}: expected NEW=OLD, e.g. --map participant=PARTICIPANT_ID")
+        new, old = (p.strip() for p in item.split("="))
+        if new not in known:
+            hint = difflib.get_close_matches(new, sorted(known), n=1)
+            raise VkbdError(f"--map {item!r}: {new!r} is not a column of either user-data form"
+                            + (f" (did you mean {hint[0]!r}?)" if hint else "")
+                            + f"; known columns: {', '.join(sorted(known))}")
+        if new in targets:
+            raise VkbdError(f"--map {item!r}: column {new!r} is mapped twice")
+        if old in out:
+            raise VkbdError(f"--map {item!r}: column {old!r} is mapped twice")
+        out[old] = new
+        targets.add(new)
+    return out
+
+
+def _read_raw(path: Path, what: str) -> pd.DataFrame:
+    if not path.exists():
+        raise VkbdError(f"{path}: {what} file not found")
+    if not path.is_file():
+        raise VkbdError(f"{path}: {what} is not a file")
+    try:
+        if path.suffix == ".parquet":
+            df = pd.read_parquet(path)
+            return df.astype(object).where(df.notna(), "").astype(str)
+        return pd.read_csv(path, dtype=str, keep_default_na=False, na_filter=False, skipinitialspace=False)
+    except pd.errors.EmptyDataError:
+        raise VkbdError(f"{path}: {what} file is empty (no header, no rows)") from None
+    except UnicodeDecodeError as exc:
+        raise VkbdError(f"{path}: {what} file is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except (ValueError, OSError, pd.errors.ParserError) as exc:
+        raise VkbdError(f"{path}: cannot read {what}: {str(exc).splitlines()[0]}") from None
+
+
+def _line(path: Path, i: int) -> str:
+    """Where row i (0-based data row) is, in the user's words: CSV line number (header = line 1)."""
+    return f"row {i + 2}" if path.suffix != ".parquet" else f"row {i}"
+
+
+def _numeric(df: pd.DataFrame, col: str, path: Path, required: bool, where_col: str) -> np.ndarray:
+    """Column as floats; non-numeric cells are errors with the row, empty ones NaN (or errors if required)."""
+    raw = df[col].astype(str).str.strip()
+    empty = raw == ""
+    vals = pd.to_numeric(raw.where(~empty, "nan"), errors="coerce").to_numpy(dtype=float)
+    bad = ~np.isfinite(vals) & ~empty.to_numpy()
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        n = int(bad.sum())
+        raise VkbdError(f"{path}: {_line(path, i)}: column {where_col} is not a finite number "
+                        f"(got {df[col].iloc[i]!r})" + (f"; {n - 1} more such rows" if n > 1 else ""))
+    if required and empty.any():
+        i = int(np.flatnonzero(empty.to_numpy())[0])
+        raise VkbdError(f"{path}: {_line(path, i)}: column {where_col} is empty")
+    return vals
+
+
+def _missing_message(path: Path, what: str, cols: list[str], mapped: dict[str, str]) -> str:
+    found = [c for c in cols]
+    lines = [f"{path}: {what} has neither user-data form (see docs/traces.md)"]
+    touch_missing = [c for c in TOUCH_REQUIRED if c not in cols]
+    lines.append(f"{path}: per-touch form needs {', '.join(TOUCH_REQUIRED)}; missing: {', '.join(touch_missing)}")
+    phrase_missing = [c for c in PHRASE_REQUIRED if c not in cols]
+    if not any(t in cols for t in PHRASE_TEXT):
+        phrase_missing.append("transcribed")
+    if "duration_ms" not in cols and "wpm" not in cols:
+        phrase_missing.append("duration_ms or wpm")
+    lines.append(f"{path}: per-phrase form needs participant, stimulus, transcribed and duration_ms or wpm; "
+                 f"missing: {', '.join(phrase_missing)}")
+    renamed_back = {new: old for old, new in mapped.items()}
+    shown = [f"{c} (from {renamed_back[c]})" if c in renamed_back else c for c in found]
+    lines.append(f"{path}: found columns: {', '.join(shown) if shown else '(none)'}")
+    wanted = set(touch_missing + [c for c in phrase_missing if " " not in c])
+    hints = []
+    for c in cols:
+        if c in renamed_back:
+            continue
+        m = difflib.get_close_matches(c.lower(), sorted(wanted), n=1, cutoff=0.6)
+        if m and m[0] != c:
+            hints.append(f"--map {m[0]}={c}")
+    if hints:
+        lines.append(f"{path}: perhaps: {' '.join(hints)}")
+    return "\n".join(lines)
+
+
+def detect_form(cols: list[str]) -> str | None:
+    if all(c in cols for c in TOUCH_REQUIRED):
+        return "per-touch"
+    if (all(c in cols for c in PHRASE_REQUIRED) and any(t in cols for t in PHRASE_TEXT)
+            and ("duration_ms" in cols or "wpm" in cols)):
+        return "per-phrase"
+    return None
+
+
+def read_dataset(path: str | Path, role: str, mapping: dict[str, str] | None = None) -> Dataset:
+    """Read one file (either form), validate it, and compute per-phrase metrics as docs/traces.md says."""
+    path = Path(path)
+    what = "model traces" if role == "model" else "user data"
+    mapping = dict(mapping or {})
+    df = _read_raw(path, what)
+    cols = [str(c) for c in df.columns]
+    dup = sorted({c for c in cols if cols.count(c) > 1})
+    if dup:
+        raise VkbdError(f"{path}: duplicate column{'s' if len(dup) > 1 else ''} {', '.join(dup)}")
+    for old in mapping:
+        if old not in cols:
+            hint = difflib.get_close_matches(old, cols, n=1)
+            raise VkbdError(f"--map ...={old}: {path} has no column {old!r}"
+                            + (f" (did you mean {hint[0]!r}?)" if hint else "")
+                            + f"; found columns: {', '.join(cols)}")
+    clash = [new for old, new in mapping.items() if new in cols and new not in mapping]
+    if clash:
+        raise VkbdError(f"--map: {path} already has a column {clash[0]!r}; map it away first or drop that --map")
+    df = df.rename(columns=mapping)
+    cols = list(df.columns)
+    form = detect_form(cols)
+    if form is None:
+        raise VkbdError(_missing_message(path, what, cols, mapping))
+    if df.empty:
+        raise VkbdError(f"{path}: {what} file has a header but no rows")
+    where = {new: f"{new} (mapped from {old})" for old, new in mapping.items()}
+    if form == "per-touch":
+        ds = _from_touches(df, path, role, where)
+    else:
+        ds = _from_phrases(df, path, role, where)
+    ds.n_rows = len(df)
+    ds.sha256 = sha256_of(path)
+    ds.mapped = {new: old for old, new in mapping.items()}
+    _drop_unusable(ds)
+    return ds
+
+
+def _text(df: pd.DataFrame, col: str, default: str = "") -> pd.Series:
+    if col not in df.columns:
+        return pd.Series([default] * len(df), index=df.index, dtype=object)
+    return df[col].astype(str)
+
+
+def _ids(df: pd.DataFrame, path: Path, where: dict[str, str]) -> tuple[pd.Series, pd.Series, pd.Series]:
+    """participant (prefixed by dataset when a file mixes datasets), condition, and the nonempty check."""
+    participant = _text(df, "participant").str.strip()
+    empty = participant == ""
+    if empty.any():
+        i = int(np.flatnonzero(empty.to_numpy())[0])
+        raise VkbdError(f"{path}: {_line(path, i)}: column {where.get('participant', 'participant')} is empty")
+    dataset = _text(df, "dataset").str.strip()
+    if dataset.nunique() > 1:
+        participant = dataset + "/" + participant
+    condition = _text(df, "condition").str.strip()
+    return dataset, participant, condition
+
+
+def _int_col(df: pd.DataFrame, col: str, path: Path, where: dict[str, str], default: int = 0) -> np.ndarray:
+    if col not in df.columns:
+        return np.full(len(df), default, dtype=int)
+    vals = _numeric(df, col, path, required=False, where_col=where.get(col, col))
+    vals = np.where(np.isnan(vals), default, vals)
+    frac = vals != np.round(vals)
+    if frac.any():
+        i = int(np.flatnonzero(frac)[0])
+        raise VkbdError(f"{path}: {_line(path, i)}: column {where.get(col, col)} must be an integer "
+                        f"(got {df[col].iloc[i]!r})")
+    return vals.astype(int)
+
+
+def _from_touches(df: pd.DataFrame, path: Path, role: str, where: dict[str, str]) -> Dataset:
+    dataset, participant, condition = _ids(df, path, where)
+    t = pd.DataFrame({
+        "dataset": dataset, "participant": participant, "condition": condition,
+        "phrase_id": _int_col(df, "phrase_id", path, where, default=-1),
+        "repeat": _int_col(df, "repeat", path, where),
+        "stimulus": _text(df, "stimulus"),
+        "touch_index": _numeric(df, "touch_index", path, True, where.get("touch_index", "touch_index")),
+        "t_ms": _numeric(df, "t_ms", path, True, where.get("t_ms", "t_ms")),
+        "key": _text(df, "key"),
+        "row": np.arange(len(df)),
+    })
+    if (df["phrase_id"].astype(str).str.strip() == "").any():
+        i = int(np.flatnonzero((df["phrase_id"].astype(str).str.strip() == "").to_numpy())[0])
+        raise VkbdError(f"{path}: {_line(path, i)}: column {where.get('phrase_id', 'phrase_id')} is empty")
+    empty_key = t["key"].str.len() == 0
+    if empty_key.any():
+        i = int(np.flatnonzero(empty_key.to_numpy())[0])
+        raise VkbdError(f"{path}: {_line(path, i)}: column {where.get('key', 'key')} is empty "
+                        f"(use 'space' for the space bar)")
+    bad_key = (t["key"].str.len() != 1) & (t["key"] != SPACE)
+    if bad_key.any():
+        i = int(np.flatnonzero(bad_key.to_numpy())[0])
+        raise VkbdError(f"{path}: {_line(path, i)}: column {where.get('key', 'key')}: {t['key'].iloc[i]!r} "
+                        f"is not a key label (one character, or 'space')")
+    has_xy = "x_m" in df.columns and "y_m" in df.columns
+    if has_xy:
+        t["x_m"] = _numeric(df, "x_m", path, False, where.get("x_m", "x_m"))
+        t["y_m"] = _numeric(df, "y_m", path, False, where.get("y_m", "y_m"))
+        t["target"] = _text(df, "intended") if "intended" in df.columns else t["key"]
+    t["char"] = t["key"].where(t["key"] != SPACE, " ")
+    group = ["dataset", "participant", "condition", "phrase_id", "repeat"]
+    t = t.sort_values(group + ["touch_index"], kind="stable")
+    rows = []
+    for key, g in t.groupby(group, sort=True):
+        stims = g["stimulus"].unique()
+        if len(stims) != 1:
+            i = int(g["row"].iloc[int(np.flatnonzero(g["stimulus"].to_numpy() != stims[0])[0])])
+            raise VkbdError(f"{path}: {_line(path, i)}: phrase {key[3]} of participant {key[1]} "
+                            f"(repeat {key[4]}) has more than one stimulus ({stims[0]!r}, {stims[1]!r})")
+        ti = g["touch_index"].to_numpy()
+        if len(np.unique(ti)) != len(ti):
+            dup = g[g["touch_index"].duplicated()]
+            i = int(dup["row"].iloc[0])
+            raise VkbdError(f"{path}: {_line(path, i)}: touch_index {int(dup['touch_index'].iloc[0])} appears "
+                            f"twice in phrase {key[3]} of participant {key[1]} (repeat {key[4]})")
+        times = g["t_ms"].to_numpy(dtype=float)
+        typed = "".join(g["char"])
+        stimulus = str(stims[0])
+        duration = float(times[-1] - times[0])
+        rows.append(dict(dataset=key[0], participant=key[1], condition=key[2], phrase_id=key[3], repeat=key[4],
+                         stimulus=stimulus, typed=typed, duration_ms=duration,
+                         wpm=wpm(typed, duration / 1000.0),
+                         cer=cer(stimulus, typed) if stimulus else math.nan,
+                         iki_ms=mean_iki_ms(times)))
+    phrases = pd.DataFrame(rows)
+    diffs = t.groupby(group, sort=False)["t_ms"].diff()
+    intervals = pd.DataFrame({"participant": t["participant"], "condition": t["condition"], "iki_ms": diffs})
+    intervals = intervals[np.isfinite(intervals["iki_ms"].to_numpy(dtype=float))].reset_index(drop=True)
+    touches = None
+    if has_xy:
+        ok = np.isfinite(t["x_m"].to_numpy()) & np.isfinite(t["y_m"].to_numpy())
+        touches = t.loc[ok, ["participant", "condition", "x_m", "y_m", "target", "t_ms"]].reset_index(drop=True)
+    return Dataset(path=path, role=role, form="per-touch", n_rows=0, sha256="", phrases=phrases,
+                   touches=touches, intervals=intervals, has_condition="condition" in df.columns)
+
+
+def _from_phrases(df: pd.DataFrame, path: Path, role: str, where: dict[str, str]) -> Dataset:
+    dataset, participant, condition = _ids(df, path, where)
+    text_col = "transcribed" if "transcribed" in df.columns else "typed"
+    stimulus = _text(df, "stimulus")
+    typed = _text(df, text_col)
+    n = len(df)
+    duration = (_numeric(df, "duration_ms", path, False, where.get("duration_ms", "duration_ms"))
+                if "duration_ms" in df.columns else np.full(n, np.nan))
+    given_wpm = (_numeric(df, "wpm", path, False, where.get("wpm", "wpm"))
+                 if "wpm" in df.columns else np.full(n, np.nan))
+    iki = (_numeric(df, "iki_ms", path, False, where.get("iki_ms", "iki_ms"))
+           if "iki_ms" in df.columns else np.full(n, np.nan))
+    n_touches = (_numeric(df, "n_touches", path, False, where.get("n_touches", "n_touches"))
+                 if "n_touches" in df.columns else np.full(n, np.nan))
+    wpms = np.empty(n)
+    cers = np.empty(n)
+    for i in range(n):
+        # WPM from the duration with the model's formula where we have it, so both sides agree.
+        if np.isfinite(duration[i]):
+            wpms[i] = wpm(typed.iloc[i], duration[i] / 1000.0)
+        else:
+            wpms[i] = given_wpm[i]
+        cers[i] = cer(stimulus.iloc[i], typed.iloc[i]) if stimulus.iloc[i] else math.nan
+        if not np.isfinite(iki[i]) and np.isfinite(duration[i]) and np.isfinite(n_touches[i]) and n_touches[i] >= 2:
+            iki[i] = duration[i] / (n_touches[i] - 1)  # mean of successive intervals = span / (n - 1)
+    phrases = pd.DataFrame(dict(
+        dataset=dataset, participant=participant, condition=condition,
+        phrase_id=_int_col(df, "phrase_id", path, where, default=-1) if "phrase_id" in df.columns else np.arange(n),
+        repeat=_int_col(df, "repeat", path, where), stimulus=stimulus, typed=typed, duration_ms=duration,
+        wpm=wpms, cer=cers, iki_ms=iki))
+    return Dataset(path=path, role=role, form="per-phrase", n_rows=0, sha256="", phrases=phrases,
+                   has_condition="condition" in df.columns)
+
+
+def _drop_unusable(ds: Dataset) -> None:
+    """A phrase is usable when WPM and CER are defined; participants left with none are skipped (warned)."""
+    p = ds.phrases
+    usable = np.isfinite(p["wpm"].to_numpy(dtype=float)) & np.isfinite(p["cer"].to_numpy(dtype=float))
+    p["usable"] = usable
+    ds.n_unusable_phrases = int((~usable).sum())
+    if ds.n_unusable_phrases:
+        ds.warnings.append(f"{ds.path}: {ds.n_unusable_phrases} of {len(p)} phrases are unusable "
+                           f"(empty stimulus, fewer than two characters typed, or no positive duration/WPM) "
+                           f"and are left out")
+    per_participant = p.groupby("participant", sort=True)["usable"].any()
+    skipped = per_participant[~per_participant].index.tolist()
+    ds.skipped_participants = [str(s) for s in skipped]
+    if skipped:
+        names = ", ".join(ds.skipped_participants[:10]) + (" …" if len(skipped) > 10 else "")
+        ds.warnings.append(f"{ds.path}: skipped {len(skipped)} participant{'s' if len(skipped) > 1 else ''} "
+                           f"with no usable phrases: {names}")
+    ds.phrases = p[p["usable"]].reset_index(drop=True)
+    if ds.phrases.empty:
+        raise VkbdError(f"{ds.path}: no usable phrases at all ({len(p)} phrases, "
+                        f"{p['participant'].nunique()} participants)")
+    keep = set(ds.phrases["participant"])
+    if ds.touches is not None:
+        ds.touches = ds.touches[ds.touches["participant"].isin(keep)].reset_index(drop=True)
+    if ds.intervals is not None:
+        ds.intervals = ds.intervals[ds.intervals["participant"].isin(keep)].reset_index(drop=True)
