@@ -1,0 +1,99 @@
+"""Language models: smoothing is normalised, ARPA round-trips, builds from corpora and from symspell."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from vkbd.errors import VkbdError
+from vkbd.lm import NgramLM, build_from_corpus, count_ngrams, estimate, load_lms
+from vkbd.lm.build import default_lm_dir
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+TEXT = """The cat sat on the mat. The dog sat on the log!
+A cat and a dog met on the mat? The end.
+
+The cat's mat was red."""
+
+
+def _total(lm: NgramLM, ctx) -> float:
+    return sum(math.exp(lm.logprob(ctx, t)) for t in lm.vocab + ["</s>"])
+
+
+@pytest.mark.parametrize("smoothing", ["kneser-ney", "witten-bell"])
+def test_smoothed_models_are_normalised(smoothing):
+    from vkbd.lm.text import sentences
+
+    lm = estimate(count_ngrams(list(sentences(TEXT)), 3), smoothing)
+    for ctx in [[], ["<s>"], ["the"], ["the", "cat"], ["sat", "on"], ["unseen", "words"]]:
+        # the <unk> share is the only mass outside the vocabulary
+        assert _total(lm, ctx) + math.exp(lm.logprob(ctx, "<unk>")) == pytest.approx(1.0, abs=1e-3) or \
+            _total(lm, ctx) == pytest.approx(1.0, abs=1e-6)
+        assert 0.97 < _total(lm, ctx) <= 1.0 + 1e-9
+    assert lm.logprob(["the"], "cat") > lm.logprob(["the"], "on")  # seen beats unseen
+
+
+def test_arpa_round_trip(tmp_path):
+    from vkbd.lm.text import sentences
+
+    lm = estimate(count_ngrams(list(sentences(TEXT)), 3), "kneser-ney")
+    lm.write_arpa(tmp_path / "m.arpa")
+    back = NgramLM.read_arpa(tmp_path / "m.arpa")
+    assert back.order == 3
+    for ctx, w in [(["the"], "cat"), (["on", "the"], "mat"), (["zzz"], "dog"), ([], "qqq")]:
+        assert back.logprob(ctx, w) == pytest.approx(lm.logprob(ctx, w), abs=1e-5)
+    assert (tmp_path / "m.arpa").read_text().startswith("\\data\\\nngram 1=")
+
+
+def test_bad_arpa_names_line(tmp_path):
+    p = tmp_path / "bad.arpa"
+    p.write_text("\\data\\\nngram 1=1\n\n\\1-grams:\nnot-a-number the\n\\end\\\n")
+    with pytest.raises(VkbdError, match=r"bad.arpa: line 5"):
+        NgramLM.read_arpa(p)
+
+
+def test_build_from_corpus_and_load(tmp_path):
+    corpus = tmp_path / "c.txt"
+    corpus.write_text(TEXT * 3)
+    meta = build_from_corpus([corpus], tmp_path / "lm", word_order=4)
+    assert meta.word_order == 4 and meta.vocab_size > 10
+    lms = load_lms(tmp_path / "lm")
+    assert lms.word.order == 4 and lms.char.order == 5
+    assert lms.word.sentence_logprob("the cat sat on the mat".split()) > \
+        lms.word.sentence_logprob("mat the on sat cat the".split())
+    assert lms.char.sentence_logprob(list("cat")) > lms.char.sentence_logprob(list("tca"))
+
+
+def test_build_errors(tmp_path):
+    with pytest.raises(VkbdError, match="not found"):
+        build_from_corpus([tmp_path / "none.txt"], tmp_path / "lm")
+    empty = tmp_path / "e.txt"
+    empty.write_text("1234 !!! ...")
+    with pytest.raises(VkbdError, match="no words"):
+        build_from_corpus([empty], tmp_path / "lm")
+    assert not (tmp_path / "lm").exists()  # nothing written on error
+    with pytest.raises(VkbdError, match="meta.json"):
+        load_lms(tmp_path)
+
+
+def test_default_models_build_into_cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("VKBD_CACHE_DIR", str(tmp_path))
+    d = default_lm_dir()
+    assert d.parent.parent == tmp_path and (d / "meta.json").is_file()
+    lms = load_lms()
+    assert "MIT" in lms.meta.licence and "symspellpy" in lms.meta.sources[0]
+    assert len(lms.word.vocab) > 50_000
+    assert lms.word.logprob(["united"], "states") > lms.word.logprob(["united"], "the")
+    assert _total(lms.char, ["<s>", "t", "h"]) == pytest.approx(1.0, abs=1e-4)
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not (SHARED / "corpora").is_dir(), reason="../shared/corpora not available")
+def test_build_from_shared_corpora(tmp_path):
+    corpora = sorted((SHARED / "corpora").glob("*.txt"))
+    meta = build_from_corpus(corpora, tmp_path / "lm")
+    assert meta.n_words > 100_000
+    lms = load_lms(tmp_path / "lm")
+    assert lms.word.logprob(["said", "the"], "king") > lms.word.logprob(["said", "the"], "mat")

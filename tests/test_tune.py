@@ -1,0 +1,116 @@
+"""Tuning: beats the default parameters on synthetic traces, resumes, reports the random baseline."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from vkbd.decode.decoder import DOMAINS, DecoderParams
+from vkbd.decode.session import Session, SessionSpec
+from vkbd.decode.synthetic import SyntheticConfig, hex_qwerty_keymap, synthesize
+from vkbd.errors import VkbdError
+from vkbd.tune.tuner import SerialExecutor, TuneConfig, random_params, tune, win_rate
+
+PHRASES = ["my watch fell in the water", "the quick brown fox jumps over the lazy dog",
+           "we are subjects and must obey", "this is a very good idea", "prevailing wind from the east",
+           "never too rich and never too thin", "breathing is difficult", "i can see the rings on saturn",
+           "elephants are afraid of mice", "the sun rises in the east", "a good stimulus promotes growth",
+           "what a lovely morning"]
+
+
+@pytest.fixture(scope="module")
+def traces(tmp_path_factory):
+    d = tmp_path_factory.mktemp("tune")
+    mp = pytest.MonkeyPatch()
+    mp.setenv("VKBD_CACHE_DIR", str(d / "cache"))
+    km = hex_qwerty_keymap()
+    # noisier than the default touch model assumes, so the defaults are visibly wrong
+    for name, seed in (("tune", 1), ("eval", 2)):
+        synthesize(PHRASES, km, SyntheticConfig(sigma_mm=6.5, space_sigma_y_mm=3.0, p_insert=0.03, p_omit=0.03,
+                                                seed=seed)).to_csv(d / f"{name}.csv", index=False)
+    yield d
+    mp.undo()
+
+
+def _serial(_workers):
+    return SerialExecutor()
+
+
+def test_tuning_beats_defaults_and_resumes(traces):
+    spec = SessionSpec(traces=str(traces / "tune.csv"))
+    out = traces / "run"
+    res = tune(spec, TuneConfig(iterations=8, parallel=4, seed=3), out, executor_factory=_serial)
+    hist = pd.read_csv(out / "history.csv")
+    assert len(hist) == 8 and hist["round"].tolist() == [0] * 4 + [1] * 4
+    with pytest.raises(VkbdError, match="--resume"):
+        tune(spec, TuneConfig(iterations=16, parallel=4), out, executor_factory=_serial)
+    res = tune(spec, TuneConfig(iterations=24, parallel=8, seed=3, resume=True), out,
+               eval_spec=SessionSpec(traces=str(traces / "eval.csv")), executor_factory=_serial)
+    hist2 = pd.read_csv(out / "history.csv")
+    assert len(hist2) == 24
+    pd.testing.assert_frame_equal(hist2.iloc[:8], hist)  # resumed, not restarted
+    assert hist2["round"].max() == 3
+    for name, (lo, hi) in DOMAINS.items():
+        assert hist2[name].between(lo, hi).all()
+    assert (hist2[["ins_penalty", "del_penalty"]] == hist2[["ins_penalty", "del_penalty"]].round()).all().all()
+
+    default = Session(spec).mean_cer_corr(DecoderParams())
+    assert res.best_cer_corr < default
+    best = json.loads((out / "best.json").read_text())
+    assert set(best["params"]) == set(DOMAINS) and isinstance(best["params"]["ins_penalty"], int)
+    assert best["cer_corr"] == pytest.approx(hist2["cer_corr"].min())
+    eval_session = Session(SessionSpec(traces=str(traces / "eval.csv")))
+    assert best["eval"]["tuned_cer_corr"] == pytest.approx(eval_session.mean_cer_corr(res.best))
+    assert best["eval"]["default_cer_corr"] == pytest.approx(eval_session.mean_cer_corr(DecoderParams()))
+    assert (out / "convergence.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_random_baseline_and_win_rate(traces):
+    spec = SessionSpec(traces=str(traces / "tune.csv"))
+    out = traces / "rb"
+    tune(spec, TuneConfig(iterations=8, parallel=8, seed=0, baseline_random=8), out, executor_factory=_serial)
+    rb = pd.read_csv(out / "random-baseline.csv")
+    assert len(rb) == 8
+    summary = json.loads((out / "best.json").read_text())["random_baseline"]
+    rate, top = win_rate(json.loads((out / "best.json").read_text())["eval"]["tuned_cer_corr"], rb["cer_corr"])
+    assert summary["win_rate_vs_best_quarter"] == rate and len(top) == 2
+
+
+def test_win_rate_counts_ties_half():
+    rate, top = win_rate(0.1, np.array([0.3, 0.1, 0.05, 0.2, 0.5, 0.6, 0.7, 0.8]))
+    assert top.tolist() == [0.05, 0.1] and rate == 0.25
+
+
+def test_random_params_in_domains():
+    ps = random_params(50, seed=1)
+    assert len(ps) == 50
+    for p in ps:
+        DecoderParams.from_list(p)
+        assert isinstance(p[0], int) and isinstance(p[2], float)
+    assert random_params(5, 2) == random_params(5, 2)
+
+
+def test_bad_history_is_rejected(traces, tmp_path):
+    (tmp_path / "history.csv").write_text("evaluation,round,ins_penalty\n0,0,-3\n")
+    with pytest.raises(VkbdError, match="missing column"):
+        tune(SessionSpec(traces=str(traces / "tune.csv")), TuneConfig(iterations=8, resume=True), tmp_path,
+             executor_factory=_serial)
+
+
+def test_process_pool_evaluation(traces):
+    """The default executor (worker processes) gives the same numbers as in-process evaluation."""
+    from vkbd.decode.session import evaluate_params
+    from vkbd.tune.tuner import default_executor
+
+    spec = SessionSpec(traces=str(traces / "tune.csv"))
+    xs = [DecoderParams().as_list(), [-5, -9, 20.0, 10.0, 0.8]]
+    ex = default_executor(2)
+    try:
+        ys = list(ex.map(evaluate_params, xs, [spec] * 2))
+    finally:
+        ex.shutdown()
+    assert ys == [evaluate_params(x, spec) for x in xs]
