@@ -61,6 +61,7 @@ class _EnvState:
     steps: int = 0  # control steps in this episode
     armed: bool = True  # may a new hit register? (lift-off rule)
     finished: bool = False  # no more phrases (simulation)
+    serial: int = -1  # how many phrases this batch had begun before this one (which job a slot types)
     extra: dict = field(default_factory=dict)
 
 
@@ -84,6 +85,7 @@ class TypingBatch:
         self.q_ready, _ = solve_fingertip(self.model, self.index, layout.to_thorax([0.0, 0.0, task.ready_height_m]),
                                           np.radians(READY_SEED_DEG))
         self.total_steps = 0
+        self.phrases_begun = 0
 
     # ---- physics accessors ----------------------------------------------------------------
     def fingertip(self, i: int) -> np.ndarray:
@@ -112,6 +114,20 @@ class TypingBatch:
         j = int(np.argmin(dist))
         return True, int(keys[j]), d.contact.pos[j].copy()
 
+    def register_contacts(self, i: int, t_s: float) -> Hit | None:
+        """Lift-off rule: a key contact is a hit only if the arm had left the keyboard since the last hit."""
+        s = self.state[i]
+        touching, key, point = self.scan_contacts(self.datas[i])
+        if s.armed and key >= 0:
+            s.armed = False
+            target = self.target(i)
+            xy = ((point - self.origin) @ self.R)[:2]
+            dist = np.linalg.norm(self.key_centers[key] - self.key_centers[target])
+            return Hit(i, key, target, xy, t_s, bool(dist <= self.curriculum.tolerance + 1e-9))
+        if not s.armed and not touching:
+            s.armed = True
+        return None
+
     def reset_arm(self, i: int) -> None:
         d = self.datas[i]
         mujoco.mj_resetData(self.model, d)
@@ -128,12 +144,13 @@ class TypingBatch:
 
     def begin_phrase(self, i: int) -> bool:
         """Reset the arm and draw the next phrase; False when the stimulus source is exhausted."""
-        seq = self.stimuli.sample(self.rng)
+        seq = self.stimuli.sample(self.rng, slot=i)
         s = self.state[i]
         if seq is None or len(seq) == 0:
             s.finished, s.sequence = True, None
             return False
         s.sequence, s.pos, s.steps, s.finished = np.asarray(seq), 0, 0, False
+        s.serial, self.phrases_begun = self.phrases_begun, self.phrases_begun + 1
         self.reset_arm(i)
         return True
 
@@ -174,15 +191,9 @@ class TypingBatch:
             hit: Hit | None = None
             for sub in range(self.substeps):
                 mujoco.mj_step(self.model, d)
-                touching, key, point = self.scan_contacts(d)
-                if s.armed and key >= 0 and hit is None:
-                    xy = ((point - self.origin) @ self.R)[:2]
-                    t = (s.steps * self.substeps + sub + 1) * self.model.opt.timestep
-                    correct = bool(np.linalg.norm(self.key_centers[key] - self.key_centers[target]) <= tol + 1e-9)
-                    hit = Hit(i, key, target, xy, t, correct)
-                    s.armed = False
-                elif not s.armed and not touching:
-                    s.armed = True
+                h = self.register_contacts(i, (s.steps * self.substeps + sub + 1) * self.model.opt.timestep)
+                if h is not None and hit is None:
+                    hit = h
                 if hit is not None and task.stage == 2:
                     break  # the first hit ends the episode
             s.steps += 1
@@ -222,6 +233,8 @@ class TypingBatch:
                 info["episode_success"] = success
                 info["episode_steps"] = s.steps
                 info["terminal_observation"] = self.observe(i)  # before the target moves on
+                info["phrase_serial"], info["char_pos"] = s.serial, s.pos
+                info["episode_s"] = hit.t_s if hit is not None else s.steps * task.control_dt_s
                 s.pos += 1
                 s.steps = 0
                 if s.pos >= len(s.sequence):

@@ -42,7 +42,7 @@ class RandomKeys:
         self.n_keys = len(layout.keys)
         self.length = length
 
-    def sample(self, rng: np.random.Generator) -> np.ndarray:
+    def sample(self, rng: np.random.Generator, slot: int = 0) -> np.ndarray:
         n = int(rng.integers(self.length[0], self.length[1] + 1))
         return rng.integers(0, self.n_keys, size=n)
 
@@ -56,22 +56,28 @@ class CorpusPassages:
         self.label_index = {k.char: i for i, k in enumerate(layout.keys)}
         self.word_starts = np.array([0] + [m.end() for m in re.finditer(" ", text)][:-1])
 
-    def sample(self, rng: np.random.Generator) -> np.ndarray:
+    def sample(self, rng: np.random.Generator, slot: int = 0) -> np.ndarray:
         n = int(rng.integers(self.length[0], self.length[1] + 1))
         start = int(rng.choice(self.word_starts[self.word_starts < max(1, len(self.text) - n)]))
         passage = self.text[start:start + n].strip() or self.text[:n]
         return np.array([self.label_index[c] for c in passage])
 
 
-class FixedSequences:
-    """Given key-index sequences, served in order (simulation); `None` once exhausted."""
+class JobQueue:
+    """Given key-index sequences (jobs), served in order to whichever slot asks (simulation).
+
+    `slot_job[slot]` says which job a slot is typing; `None` once the queue is exhausted.
+    """
 
     def __init__(self, sequences: list[np.ndarray]):
         self.sequences = list(sequences)
         self.next = 0
+        self.slot_job: dict[int, int | None] = {}
 
-    def sample(self, rng: np.random.Generator) -> np.ndarray | None:
+    def sample(self, rng: np.random.Generator, slot: int = 0) -> np.ndarray | None:
         if self.next >= len(self.sequences):
+            self.slot_job[slot] = None
             return None
+        self.slot_job[slot] = self.next
         self.next += 1
         return self.sequences[self.next - 1]

@@ -198,6 +198,33 @@ class Layout(BaseModel):
         p = np.asarray(xy, dtype=float)[..., None, :2]
         return np.argmin(((p - self.centers()) ** 2).sum(-1), axis=-1)
 
+    def key_at(self, xy) -> np.ndarray:
+        """Index of the key each point (..., 2) lies on, else the key whose outline is nearest.
+
+        For keys of one size and shape this is the nearest key centre (the paper's rule); unlike it, a
+        touch on the end of the wide space bar is a space, not the letter whose centre is nearer.
+        """
+        if not hasattr(self, "_edges"):
+            normals, offsets = [], []
+            for k in self.keys:
+                poly = k.outline()
+                edge = np.roll(poly, -1, axis=0) - poly
+                n = np.stack([edge[:, 1], -edge[:, 0]], axis=1)  # outward for counter-clockwise outlines
+                n /= np.linalg.norm(n, axis=1, keepdims=True)
+                normals.append(n)
+                offsets.append((n * poly).sum(1))
+            m = max(len(n) for n in normals)
+            N = np.zeros((len(self.keys), m, 2))
+            O = np.full((len(self.keys), m), np.inf)  # padding edges never bind
+            for i, (n, o) in enumerate(zip(normals, offsets)):
+                N[i, :len(n)], O[i, :len(o)] = n, o
+            object.__setattr__(self, "_edges", (N, O))
+        N, O = self._edges
+        p = np.asarray(xy, dtype=float)[..., :2]
+        signed = np.einsum("kmd,...d->...km", N, p) - O  # >0 outside that edge
+        dist = np.max(signed, axis=-1)  # signed distance to each convex key (exact inside and along edges)
+        return np.argmin(dist, axis=-1)
+
     def min_center_distance(self) -> float:
         c = self.centers()
         d = np.sqrt(((c[:, None] - c[None]) ** 2).sum(-1))

@@ -1,10 +1,99 @@
-"""`vkbd simulate` (being built)."""
+"""`vkbd simulate LAYOUT PHRASES`: typing traces, per-phrase metrics, a summary table, figures, video."""
 
 from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Optional
+
+import typer
 
 from vkbd.errors import VkbdError
 
 
-def simulate_command() -> None:
-    """Not implemented yet."""
-    raise VkbdError("vkbd simulate is not implemented yet")
+def _outputs(output: Path | None, phrases: Path, builtin: bool) -> tuple[Path, Path]:
+    if output is None:
+        output = Path("vkbd-demo") / "traces.csv" if builtin else phrases.with_name(phrases.stem + "-traces.csv")
+    if output.suffix not in (".csv", ".parquet"):
+        raise VkbdError(f"-o {output}: the traces file must end in .csv or .parquet")
+    return output, output.with_name(output.stem + "-phrases" + output.suffix)
+
+
+def write_table(df, path: Path) -> None:
+    from vkbd.paths import atomic_path
+
+    with atomic_path(path) as tmp:
+        if path.suffix == ".parquet":
+            df.to_parquet(tmp, index=False)
+        else:
+            df.to_csv(tmp, index=False)
+
+
+def simulate_command(
+    layout: Optional[Path] = typer.Argument(None, help="layout JSON (default: the study keyboard)"),
+    phrases: Optional[Path] = typer.Argument(None, help="one phrase per line (default: a small built-in list)"),
+    output: Optional[Path] = typer.Option(None, "-o", "--output", help="traces .csv or .parquet (default: next to PHRASES)"),
+    condition: str = typer.Option("mid-air", "--condition", help="mid-air | surface"),
+    policy: Optional[Path] = typer.Option(None, "--policy", help="policy directory (default: the shipped one for the condition)"),
+    hands: int = typer.Option(2, "--hands", help="2: bimanual composite; 1: the right arm types everything"),
+    repeats: int = typer.Option(1, "--repeats", help="simulate each phrase K times with different noise"),
+    seed: int = typer.Option(0, "--seed"),
+    lowercase: bool = typer.Option(False, "--lowercase", help="fold phrases to lower case first"),
+    skip_unsupported: bool = typer.Option(False, "--skip-unsupported", help="skip phrases the layout cannot type"),
+    workers: int = typer.Option(0, "--workers", help="processes (0: one per core)"),
+    figures: Optional[Path] = typer.Option(None, "--figures", help="write figures (PNG + SVG) into this directory"),
+    kde_word: str = typer.Option("ace", "--kde-word", help="word typed many times for the trajectory-density figure"),
+    video: Optional[Path] = typer.Option(None, "--video", help="render the first phrase to this .mp4"),
+) -> None:
+    """Simulate people typing PHRASES on LAYOUT; writes per-touch traces and a per-phrase table."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from vkbd.layout import load_layout
+    from vkbd.model.compile import check_condition
+    from vkbd.paths import default_layout_path, shipped_policy_dir
+    from vkbd.policy.io import load_policy
+    from vkbd.simulate.engine import SimConfig, simulate
+    from vkbd.simulate.phrases import BUILTIN_PHRASES, read_phrases
+    from vkbd.simulate.summary import summary_table
+
+    check_condition(condition)
+    if hands not in (1, 2):
+        raise VkbdError(f"--hands: expected 1 or 2, got {hands}")
+    if repeats < 1:
+        raise VkbdError(f"--repeats: expected at least 1, got {repeats}")
+    if video is not None and video.suffix != ".mp4":
+        raise VkbdError(f"--video {video}: expected an .mp4 file name")
+    lay = load_layout(layout or default_layout_path())
+    builtin = phrases is None
+    phrases_path = BUILTIN_PHRASES if builtin else phrases
+    texts, _, warnings = read_phrases(phrases_path, lay, lowercase=lowercase, skip_unsupported=skip_unsupported)
+    console = Console(stderr=True)
+    for w in warnings:
+        console.print(f"[yellow]warning:[/] {w}")
+    policy_dir = policy or shipped_policy_dir(condition)
+    pol = load_policy(policy_dir, condition)  # fail fast, before any work
+    traces_path, phrases_out = _outputs(output, phrases_path, builtin)
+    cfg = SimConfig(condition=condition, hands=hands, repeats=repeats, seed=seed, workers=workers)
+    t0 = time.monotonic()
+    with Progress(TextColumn("simulating"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  console=console) as progress:
+        task = progress.add_task("phrases", total=len(texts) * repeats)
+        touches, table = simulate(lay, texts, policy_dir, cfg, progress=lambda n: progress.advance(task, n))
+    wall = time.monotonic() - t0
+    write_table(touches, traces_path)
+    write_table(table, phrases_out)
+    Console().print(summary_table(table, touches, f"{lay.name}, {condition}, {hands} hand(s), policy {pol.name}"))
+    typer.echo(f"wrote {traces_path} ({len(touches)} touches) and {phrases_out} ({len(table)} phrases) "
+               f"in {wall:.1f} s ({len(table) / wall * 60:.0f} phrases/min)")
+    if figures is not None:
+        from vkbd.simulate.figures import write_figures
+
+        for path in write_figures(lay, touches, table, figures, condition=condition, policy_dir=policy_dir,
+                                  kde_word=kde_word, seed=seed):
+            typer.echo(f"wrote {path}")
+    if video is not None:
+        from vkbd.simulate.video import render_phrase
+
+        render_phrase(lay, condition, policy_dir, texts[0], video, seed=seed)
+        typer.echo(f"wrote {video}")

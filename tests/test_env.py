@@ -1,0 +1,210 @@
+import mujoco
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from vkbd.env.core import OBS_SIZE, QVEL_SCALE, TaskConfig
+from vkbd.env.curriculum import Curriculum, CurriculumConfig, stage1_curriculum, stage2_curriculum
+from vkbd.env.noise import MotorNoise
+from vkbd.env.stimuli import CorpusPassages, RandomKeys, load_corpus, normalise_text
+from vkbd.env.typing_env import TypingEnv, TypingVecEnv, make_batch
+from vkbd.layout import default_layout
+from vkbd.model.compile import KEY_THICKNESS_M
+from vkbd.model.ik import READY_SEED_DEG, solve_fingertip
+
+QUIET = TaskConfig(noise=MotorNoise(signal_sd=0.0, constant_sd=0.0))
+
+
+def test_env_checker_passes():
+    for stage in (1, 2):
+        env = TypingEnv(task=TaskConfig(stage=stage))
+        check_env(env, skip_render_check=True)
+
+
+def test_observation_layout():
+    env = TypingEnv(task=QUIET)
+    obs, info = env.reset(seed=3)
+    assert obs.shape == (OBS_SIZE,) == env.observation_space.shape and obs.dtype == np.float32
+    b = env.batch
+    q, qd = b.joint_state(0)
+    assert obs[0:7] == pytest.approx(q, abs=1e-6)
+    assert obs[7:14] == pytest.approx(qd * QVEL_SCALE, abs=1e-6)
+    assert obs[14] == pytest.approx(0.300)  # stage-1 tolerance starts at 300 mm
+    assert obs[15:18] == pytest.approx(b.fingertip(0), abs=1e-6)
+    key = env.layout.key(info["target"])
+    assert obs[18:21] == pytest.approx(env.layout.to_thorax([key.center])[0], abs=1e-6)
+    assert obs[21:24] == pytest.approx(obs[18:21] - obs[15:18], abs=1e-6)
+
+
+def test_noise_bounds_and_clipping():
+    rng = np.random.default_rng(0)
+    noise = MotorNoise(signal_sd=0.5, constant_sd=0.5)
+    a = np.tile(np.array([-1.0, -0.5, 0.0, 0.5, 1.0, 0.9, -0.9]), (4000, 1))
+    out = noise.perturb(a, rng)
+    assert out.min() >= -1.0 and out.max() <= 1.0
+    assert (out == 1.0).any() and (out == -1.0).any()  # clipped, not rescaled
+    # zero nominal action: only the constant term acts, with its sd
+    assert np.std(out[:, 2]) == pytest.approx(0.5, rel=0.1)
+    quiet = MotorNoise(signal_sd=0.0, constant_sd=0.0).perturb(a, rng)
+    assert quiet == pytest.approx(a)
+    small = MotorNoise(signal_sd=0.1, constant_sd=0.0).perturb(np.full((4000, 1), 0.5), rng)
+    assert np.std(small) == pytest.approx(0.05, rel=0.1) and np.mean(small) == pytest.approx(0.5, abs=0.01)
+
+
+def _place(batch, i, target_xyz):
+    """Put the fingertip at a keyboard-frame point by IK (kinematic placement)."""
+    lay = batch.layout
+    q, err = solve_fingertip(batch.model, batch.index, lay.to_thorax(target_xyz), np.radians(READY_SEED_DEG))
+    assert err < 1e-3
+    d = batch.datas[i]
+    d.qpos[batch.index.joint_qpos] = q
+    d.qvel[:] = 0
+    mujoco.mj_forward(batch.model, d)
+
+
+def test_lift_off_rule():
+    lay = default_layout()
+    b = make_batch(lay, "mid-air", 1, QUIET)
+    b.begin_phrase(0)
+    g, h = lay.key("g"), lay.key("h")
+    _place(b, 0, [g.x, g.y, 0.03])
+    assert b.register_contacts(0, 0.0) is None and b.state[0].armed
+    _place(b, 0, [g.x, g.y, 0.002])  # fingertip sphere (r = 5 mm) dips 3 mm into 'g'
+    hit = b.register_contacts(0, 0.1)
+    assert hit is not None and lay.keys[hit.key].label == "g"
+    assert np.linalg.norm(hit.xy - np.array(g.center)) < 0.006
+    _place(b, 0, [h.x, h.y, 0.002])  # slid over to 'h' without leaving the plane: no second hit
+    assert b.register_contacts(0, 0.2) is None
+    _place(b, 0, [h.x, h.y, 0.03])  # lift off...
+    assert b.register_contacts(0, 0.3) is None and b.state[0].armed
+    _place(b, 0, [h.x, h.y, 0.002])  # ...and press again: counts
+    hit = b.register_contacts(0, 0.4)
+    assert hit is not None and lay.keys[hit.key].label == "h"
+
+
+@pytest.mark.parametrize("condition", ["mid-air", "surface"])
+def test_soft_versus_rigid_contact(condition):
+    """With no control, gravity drops the arm onto the keyboard: it passes through mid-air keys, not a surface."""
+    lay = default_layout()
+    b = make_batch(lay, condition, 1, QUIET)
+    b.begin_phrase(0)
+    _place(b, 0, [0.0, 0.0, 0.02])
+    d = b.datas[0]
+    lowest, max_force = np.inf, 0.0
+    for _ in range(1500):  # 3 s
+        d.ctrl[:] = 0
+        mujoco.mj_step(b.model, d)
+        z = lay.to_keyboard(b.fingertip(0))[2]
+        lowest = min(lowest, z)
+        if d.ncon:
+            f = np.zeros(6)
+            for c in range(d.ncon):
+                mujoco.mj_contactForce(b.model, d, c, f)
+                max_force = max(max_force, abs(f[0]))
+    if condition == "mid-air":
+        assert lowest < -0.05  # fell through the keyboard plane
+        assert max_force < 0.05  # N: essentially no contact force
+    else:
+        assert lowest > -(KEY_THICKNESS_M + 0.004)  # held by the keys / slab
+        assert max_force > 1.0
+
+
+def test_curriculum_schedule_on_a_scripted_success_stream():
+    cfg = CurriculumConfig(initial_m=0.3, floor_m=0.0125, interval_steps=20_000, window=100, min_episodes=50)
+    c = Curriculum(cfg)
+    step = 0
+    for _ in range(100):
+        c.record(True)
+    assert not c.update(19_999)  # not before 20,000 steps
+    assert c.update(20_000) and c.tolerance == pytest.approx(0.27)
+    for _ in range(100):
+        c.record(True)
+    assert not c.update(39_999) and c.update(40_000) and c.tolerance == pytest.approx(0.243)
+    # exactly 90 % is not "more than 90 %"
+    for k in range(100):
+        c.record(k % 10 != 0)
+    assert not c.update(100_000)
+    c.record(True)  # window slides: 91 % now
+    c.record(True)
+    assert c.update(100_000)
+    # too few episodes since the last change
+    for _ in range(10):
+        c.record(True)
+    assert not c.update(200_000)
+    # floor
+    while not c.at_floor:
+        step += 20_000
+        for _ in range(60):
+            c.record(True)
+        c.update(step + 200_000)
+    assert c.tolerance == pytest.approx(0.0125)
+    for _ in range(100):
+        c.record(True)
+    assert not c.update(10**9)
+    # stage 2: shrinks, then snaps to 0 once below the key-centre spacing
+    s2 = Curriculum(stage2_curriculum(0.0254).model_copy(update={"min_episodes": 1}))
+    tols, step = [], 0
+    while s2.tolerance > 0:
+        step += 20_000
+        s2.record(True)
+        assert s2.update(step)
+        tols.append(s2.tolerance)
+    assert tols[0] == pytest.approx(0.09) and tols[-1] == 0.0 and min(t for t in tols if t > 0) >= 0.0254
+    assert stage1_curriculum(0.0125).initial_m == 0.3
+
+
+def test_curriculum_state_round_trip():
+    c = Curriculum(stage1_curriculum(0.0125), tolerance=0.1, last_change=40_000)
+    c.record(True)
+    c2 = Curriculum(stage1_curriculum(0.0125))
+    c2.load_state_dict(c.state_dict())
+    assert (c2.tolerance, c2.last_change, list(c2.outcomes)) == (0.1, 40_000, [True])
+
+
+def _rollout(seed, steps=60):
+    env = TypingEnv(task=TaskConfig(stage=2))
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    out = [obs]
+    for _ in range(steps):
+        obs, r, term, trunc, info = env.step(rng.uniform(-1, 1, 7).astype(np.float32))
+        out.append(obs)
+        if term or trunc:
+            obs, _ = env.reset()
+    return np.array(out)
+
+
+def test_determinism_for_a_fixed_seed():
+    a, b, c = _rollout(5), _rollout(5), _rollout(6)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_stimuli():
+    lay = default_layout()
+    rng = np.random.default_rng(0)
+    seqs = [RandomKeys(lay).sample(rng) for _ in range(300)]
+    assert all(40 <= len(s) <= 80 for s in seqs)
+    counts = np.bincount(np.concatenate(seqs), minlength=len(lay.keys))
+    assert counts.min() > 0.6 * counts.mean()  # uniform over the keys
+    text = load_corpus(None, lay)  # the built-in corpus
+    assert set(text) <= lay.chars and len(text) > 2000
+    passages = [CorpusPassages(lay, text).sample(rng) for _ in range(200)]
+    assert all(20 - 2 <= len(p) <= 100 for p in passages)
+    assert normalise_text("Hello,  World!\n\tIt's", lay) == "hello world! it's"
+
+
+def test_vec_env_steps_and_reports_terminal_observations():
+    b = make_batch(default_layout(), "mid-air", 4, TaskConfig(stage=1))
+    v = TypingVecEnv(b)
+    obs = v.reset()
+    assert obs.shape == (4, OBS_SIZE)
+    rng = np.random.default_rng(0)
+    dones = 0
+    for _ in range(200):
+        obs, r, d, infos = v.step(rng.uniform(-1, 1, (4, 7)).astype(np.float32))
+        for i in np.flatnonzero(d):
+            dones += 1
+            assert infos[i]["terminal_observation"].shape == (OBS_SIZE,)
+            assert "episode_success" in infos[i]
+    assert dones > 0 and np.all(np.isfinite(obs))

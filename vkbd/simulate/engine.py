@@ -1,0 +1,185 @@
+"""Bimanual typing simulation at scale (Sect. 3.6).
+
+Each hand of each (phrase, repeat) is one *job*: the right-arm agent typing that hand's characters, on
+the keyboard (right hand) or on its mirror image (left hand, touches reflected back). A hand's arm keeps
+its state through the phrase and is frozen while the other hand moves, so the two hands of a phrase can
+be simulated independently and their movement times interleaved afterwards. Many jobs step together in
+one batch per hand, with one batched policy forward per control step; chunks of phrases run in
+parallel processes, each seeded by its chunk number, so the result does not depend on the worker count.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+import torch
+
+from vkbd import metrics
+from vkbd.env.core import TaskConfig, TypingBatch
+from vkbd.env.curriculum import Curriculum, CurriculumConfig
+from vkbd.env.noise import MotorNoise
+from vkbd.env.stimuli import JobQueue
+from vkbd.layout.schema import SPACE, Layout, mirror_keyboard_xy, mirror_layout
+from vkbd.policy.io import LoadedPolicy, load_policy
+from vkbd.simulate.hands import LEFT, RIGHT, assign_hands
+
+BETA = 141.28 / 170.0  # hand-alternating / same-hand IKI ratio for non-touch-typists (Feit et al. 2016)
+CHUNK = 32  # (phrase, repeat) pairs per task
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    condition: str
+    hands: int = 2
+    repeats: int = 1
+    seed: int = 0
+    dataset: str = "vkbd-sim"
+    workers: int = 0  # 0: one per core
+    beta: float = BETA
+
+
+@dataclass
+class Episode:
+    key: int  # -1: no hit within the time limit
+    xy: tuple[float, float]
+    duration_s: float
+
+
+def _fixed_curriculum(tolerance: float) -> Curriculum:
+    return Curriculum(CurriculumConfig(initial_m=max(tolerance, 1e-9), floor_m=max(tolerance, 1e-9)), tolerance=tolerance)
+
+
+def _run_batches(layout: Layout, condition: str, policy: LoadedPolicy, jobs: dict[str, list[np.ndarray]],
+                 seed: int) -> dict[str, list[list[Episode]]]:
+    """Type every job of both hands; returns, per hand and job, one Episode per character."""
+    meta = policy.metadata
+    noise = MotorNoise(**meta.get("noise", {}))
+    task = TaskConfig(stage=2, noise=noise, control_dt_s=meta.get("control_dt_s", 0.02))
+    tolerance = float(meta.get("stages", {}).get("2", {}).get("tolerance_m", 0.0))
+    layouts = {RIGHT: layout, LEFT: mirror_layout(layout)}
+    batches: dict[str, TypingBatch] = {}
+    results: dict[str, list[list[Episode]]] = {}
+    for h, (hand, seqs) in enumerate(jobs.items()):
+        results[hand] = [[None] * len(s) for s in seqs]  # type: ignore[list-item]
+        if not seqs:
+            continue
+        b = TypingBatch(layouts[hand], condition, min(64, len(seqs)), task, JobQueue(seqs),
+                        _fixed_curriculum(tolerance), seed=seed * 7919 + h)
+        for i in range(b.n):
+            b.begin_phrase(i)
+        batches[hand] = b
+    gen = torch.Generator().manual_seed(seed)
+    while True:
+        active = {hand: np.array([not s.finished for s in b.state]) for hand, b in batches.items()}
+        if not any(a.any() for a in active.values()):
+            break
+        obs = [b.observe_all() for b in batches.values()]
+        actions = policy.actor.act(torch.from_numpy(np.concatenate(obs)), generator=gen).numpy()
+        start = 0
+        for (hand, b), o in zip(batches.items(), obs):
+            a = actions[start:start + len(o)]
+            start += len(o)
+            _, term, trunc, infos, _ = b.step(a, active=active[hand])
+            for i in np.flatnonzero(term | trunc):
+                info = infos[i]
+                if "phrase_serial" not in info:
+                    continue  # physics restart (never expected with a trained policy)
+                hit = info.get("hit")
+                ep = Episode(hit.key if hit else -1, tuple(hit.xy) if hit else (math.nan, math.nan),
+                             info["episode_s"])
+                results[hand][info["phrase_serial"]][info["char_pos"]] = ep
+    return results
+
+
+def simulate_chunk(args) -> tuple[list[dict], list[dict]]:
+    """Simulate one chunk of (phrase_id, repeat, phrase) items; returns touch rows and phrase rows."""
+    layout, policy_dir, cfg, items, chunk_seed = args
+    torch.set_num_threads(1)
+    policy = load_policy(policy_dir, cfg.condition)
+    participant = f"{policy.name}/seed{cfg.seed}"
+    plans = []  # per item: labels, hands, and the job index of each character
+    jobs: dict[str, list[np.ndarray]] = {RIGHT: [], LEFT: []}
+    index = {k.label: i for i, k in enumerate(layout.keys)}
+    for phrase_id, repeat, phrase in items:
+        labels = [layout.label_of(c) for c in phrase]
+        hands = assign_hands(labels, layout, cfg.hands)
+        job_of = {}
+        for hand in (RIGHT, LEFT):
+            pos = [j for j, hh in enumerate(hands) if hh == hand]
+            if pos:
+                job_of[hand] = (len(jobs[hand]), pos)
+                jobs[hand].append(np.array([index[labels[j]] for j in pos]))
+        plans.append((phrase_id, repeat, phrase, labels, hands, job_of))
+    episodes = _run_batches(layout, cfg.condition, policy, jobs, chunk_seed)
+    touch_rows, phrase_rows = [], []
+    for phrase_id, repeat, phrase, labels, hands, job_of in plans:
+        per_char: list[Episode] = [None] * len(labels)  # type: ignore[list-item]
+        for hand, (job, pos) in job_of.items():
+            for k, j in enumerate(pos):
+                per_char[j] = episodes[hand][job][k]
+        t_ms, elapsed, prev_hand, touches = 0.0, 0.0, None, []
+        for j, ep in enumerate(per_char):
+            elapsed += ep.duration_s
+            if ep.key < 0:
+                continue  # nothing registered for this character: its time still passes
+            if prev_hand is None:
+                t_ms = 0.0  # total time counts from the first key
+            else:
+                scale = cfg.beta if hands[j] != prev_hand else 1.0
+                t_ms += 1000.0 * elapsed * scale
+            elapsed, prev_hand = 0.0, hands[j]
+            xy = np.array(ep.xy)
+            if hands[j] == LEFT:
+                xy = mirror_keyboard_xy(xy)
+            key = layout.keys[int(layout.key_at(xy))].label
+            touches.append(dict(dataset=cfg.dataset, participant=participant, condition=cfg.condition,
+                                phrase_id=phrase_id, repeat=repeat, stimulus=phrase, touch_index=len(touches),
+                                t_ms=round(t_ms, 3), x_m=float(xy[0]), y_m=float(xy[1]), key=key,
+                                intended=labels[j], hand=hands[j]))
+        touch_rows += touches
+        phrase_rows.append(phrase_row(cfg.dataset, participant, cfg.condition, phrase_id, repeat, phrase, touches))
+    return touch_rows, phrase_rows
+
+
+def phrase_row(dataset, participant, condition, phrase_id, repeat, stimulus, touches: list[dict]) -> dict:
+    typed = "".join(" " if t["key"] == SPACE else t["key"] for t in touches)
+    times = [t["t_ms"] for t in touches]
+    duration_ms = times[-1] - times[0] if len(times) > 1 else 0.0
+    return dict(dataset=dataset, participant=participant, condition=condition, phrase_id=phrase_id, repeat=repeat,
+                stimulus=stimulus, typed=typed, n_touches=len(touches), duration_ms=round(duration_ms, 3),
+                wpm=metrics.wpm(typed, duration_ms / 1000.0), cer=metrics.cer(stimulus, typed),
+                iki_ms=metrics.mean_iki_ms(times))
+
+
+def simulate(layout: Layout, phrases: list[str], policy_dir, cfg: SimConfig, progress=None):
+    """Simulate every phrase `cfg.repeats` times; returns (touches, phrases) DataFrames."""
+    items = [(pid, r, p) for r in range(cfg.repeats) for pid, p in enumerate(phrases)]
+    chunks = [items[i:i + CHUNK] for i in range(0, len(items), CHUNK)]
+    tasks = [(layout, str(policy_dir), cfg, chunk, cfg.seed * 100_003 + c) for c, chunk in enumerate(chunks)]
+    workers = cfg.workers or min(len(tasks), os.cpu_count() or 1)
+    outputs = []
+    if workers <= 1:
+        for t in tasks:
+            outputs.append(simulate_chunk(t))
+            if progress:
+                progress(len(t[3]))
+    else:
+        import multiprocessing as mp
+
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
+            for out, t in zip(pool.map(simulate_chunk, tasks), tasks):
+                outputs.append(out)
+                if progress:
+                    progress(len(t[3]))
+    touches = [row for o in outputs for row in o[0]]
+    rows = [row for o in outputs for row in o[1]]
+    tdf = pd.DataFrame(touches, columns=["dataset", "participant", "condition", "phrase_id", "repeat", "stimulus",
+                                         "touch_index", "t_ms", "x_m", "y_m", "key", "intended", "hand"])
+    pdf = pd.DataFrame(rows).sort_values(["repeat", "phrase_id"], kind="stable").reset_index(drop=True)
+    tdf = tdf.sort_values(["repeat", "phrase_id", "touch_index"], kind="stable").reset_index(drop=True)
+    return tdf, pdf
