@@ -93,8 +93,6 @@ def _subset(ds: Dataset, cond: str) -> tuple[pd.DataFrame, pd.DataFrame | None, 
 
 def run_score(cfg: ScoreConfig, layout=None) -> ScoreResult:
     """Read both sides, pair them by condition, and compute the table (and the figures)."""
-    from vkbd.score.figures import FigureInput, build_figures
-
     if cfg.users is None and not cfg.references:
         raise VkbdError("give the user data to compare with: --users USERS.csv, or --reference NAME "
                         f"(built in: {', '.join(refs.REFERENCES)})")
@@ -157,6 +155,8 @@ def run_score(cfg: ScoreConfig, layout=None) -> ScoreResult:
                 warnings.append(f"comparing model condition {mcond!r} with reference {r.name} ({r.condition})")
             pairs = [(mcond, r)]
 
+    from vkbd.score.figures import FigureInput  # matplotlib is only imported at this point
+
     rows: list[MetricScore] = []
     fig_inputs: list[FigureInput] = []
     for cond, ref in pairs:
@@ -181,6 +181,8 @@ def run_score(cfg: ScoreConfig, layout=None) -> ScoreResult:
 
     figures = {}
     if cfg.figures:
+        from vkbd.score.figures import build_figures
+
         if layout is None:
             layout = _load_layout(cfg.layout)
         figures = build_figures(fig_inputs, layout)

@@ -131,7 +131,7 @@ def _numeric(df: pd.DataFrame, col: str, path: Path, required: bool, where_col: 
 
 def _missing_message(path: Path, what: str, cols: list[str], mapped: dict[str, str]) -> str:
     found = [c for c in cols]
-    lines = [f"{path}: {what} has neither user-data form (see docs/traces.md)"]
+    lines = [f"{path}: {what} match neither form of docs/traces.md (per touch, per phrase)"]
     touch_missing = [c for c in TOUCH_REQUIRED if c not in cols]
     lines.append(f"{path}: per-touch form needs {', '.join(TOUCH_REQUIRED)}; missing: {', '.join(touch_missing)}")
     phrase_missing = [c for c in PHRASE_REQUIRED if c not in cols]

@@ -137,5 +137,15 @@ percentile-bootstrap interval. Percentile: share of participants whose mean is b
 <tbody>{inputs_html}</tbody></table>
 <h2>Versions</h2><table id="versions-table">{vers}</table>
 <p>{e(result.command)}</p><p>Generated {e(when)}.</p>
+<script>
+/* Readiness marks for headless checks: how many figures the browser decoded, how many table rows. */
+window.addEventListener("load", function () {{
+  var imgs = Array.prototype.slice.call(document.images);
+  document.body.setAttribute("data-figures", String(imgs.length));
+  document.body.setAttribute("data-figures-decoded",
+    String(imgs.filter(function (i) {{ return i.complete && i.naturalWidth > 0; }}).length));
+  document.body.setAttribute("data-table-rows", String(document.querySelectorAll("#score-table tbody tr").length));
+}});
+</script>
 </body></html>
 """

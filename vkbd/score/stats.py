@@ -77,12 +77,13 @@ def participant_means(phrases: pd.DataFrame, column: str, scale: float = 1.0) ->
 
 
 def empirical_percentile(values: np.ndarray, x: float) -> float:
-    """Mid-rank percentile of x among `values`: 100 · (#below + ½ #equal) / n."""
+    """Mid-rank percentile of x among `values`: 100 · (#below + ½ #equal) / n (ties within 1e-9 relative)."""
     values = np.asarray(values, dtype=float)
     if values.size == 0 or not math.isfinite(x):
         return math.nan
-    below = float(np.sum(values < x))
-    equal = float(np.sum(values == x))
+    equal_mask = np.isclose(values, x, rtol=1e-9, atol=1e-12)  # ties up to floating-point noise
+    below = float(np.sum((values < x) & ~equal_mask))
+    equal = float(np.sum(equal_mask))
     return 100.0 * (below + 0.5 * equal) / values.size
 
 
