@@ -417,3 +417,7 @@ def test_cli_per_touch_errors(capsys, monkeypatch, tmp_path):
     t.loc[2, "stimulus"] = "abd"
     assert_user_error(vkbd_inproc(capsys, monkeypatch, write_csv(t, tmp_path / "c.csv"), "--reference", "dudley2019-mid-air"),
                       "phrase 0 of participant p (repeat 0) has more than one stimulus")
+    t = per_touch_hand()
+    t.loc[2, "t_ms"] = 700.0  # touch 1 after touch 2 (600 ms)
+    assert_user_error(vkbd_inproc(capsys, monkeypatch, write_csv(t, tmp_path / "d.csv"), "--reference",
+                                  "dudley2019-mid-air"), "d.csv: row 2: t_ms goes back in time (700 -> 600 ms)")

@@ -284,6 +284,12 @@ def _from_touches(df: pd.DataFrame, path: Path, role: str, where: dict[str, str]
             raise VkbdError(f"{path}: {_line(path, i)}: touch_index {int(dup['touch_index'].iloc[0])} appears "
                             f"twice in phrase {key[3]} of participant {key[1]} (repeat {key[4]})")
         times = g["t_ms"].to_numpy(dtype=float)
+        back = np.flatnonzero(np.diff(times) < 0)
+        if back.size:
+            i = int(g["row"].iloc[int(back[0]) + 1])
+            raise VkbdError(f"{path}: {_line(path, i)}: t_ms goes back in time ({times[back[0]]:g} -> "
+                            f"{times[back[0] + 1]:g} ms) within phrase {key[3]} of participant {key[1]} "
+                            f"(repeat {key[4]}); touches must be in time order of touch_index")
         typed = "".join(g["char"])
         stimulus = str(stims[0])
         duration = float(times[-1] - times[0])
