@@ -281,7 +281,8 @@ def test_cli_outputs_with_users(tmp_path, hand):
     out = tmp_path / "out"
     proc = vkbd(model, "--users", users, "-o", out, "--report", out / "report.html", "--bootstrap", 500)
     assert proc.returncode == 0, proc.stderr
-    assert "WPM" in proc.stdout and "-0.4402" in proc.stdout and "+0.2649" in proc.stdout
+    assert "IKI [ms]" in proc.stdout and "CER [%]" in proc.stdout and "WPM" in proc.stdout
+    assert "-0.4402" in proc.stdout and "+0.2649" in proc.stdout
     table = pd.read_csv(out / "score.csv")
     assert table["metric"].tolist() == ["iki_ms", "cer_pct", "wpm"]
     assert table.set_index("metric").loc["cer_pct", "z"] == pytest.approx(-1.0)

@@ -25,6 +25,7 @@ def _check_outputs(out_dir: Path | None, report: Path | None) -> None:
 
 def _print_table(result) -> None:
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     from vkbd.score.report import DERIVED_NOTE, TABLE_HEAD, table_cells
@@ -33,11 +34,11 @@ def _print_table(result) -> None:
     for i, h in enumerate(TABLE_HEAD):
         table.add_column(h, justify="left" if i < 3 else "right")
     for r in result.rows:
-        table.add_row(*table_cells(r))
+        table.add_row(*(escape(c) for c in table_cells(r)))  # 'IKI [ms]' is not markup
     console = Console(width=160)
     console.print(table)
     if any(r.users_std_derived for r in result.rows):
-        console.print(DERIVED_NOTE)
+        console.print(escape(DERIVED_NOTE))
 
 
 def score_command(
