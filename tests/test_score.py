@@ -422,3 +422,39 @@ def test_cli_per_touch_errors(capsys, monkeypatch, tmp_path):
     t.loc[2, "t_ms"] = 700.0  # touch 1 after touch 2 (600 ms)
     assert_user_error(vkbd_inproc(capsys, monkeypatch, write_csv(t, tmp_path / "d.csv"), "--reference",
                                   "dudley2019-mid-air"), "d.csv: row 2: t_ms goes back in time (700 -> 600 ms)")
+
+
+# ---------------------------------------------------------------- figures, Parquet
+
+def test_ellipse_covers_half_of_the_points():
+    from vkbd.score.figures import ellipse_params
+
+    rng = np.random.default_rng(0)
+    cov = np.array([[4e-5, 1.5e-5], [1.5e-5, 1e-5]])
+    pts = rng.multivariate_normal([0.01, -0.02], cov, size=20000)
+    c, w, h, angle = ellipse_params(pts)
+    assert c == pytest.approx([0.01, -0.02], abs=2e-4) and w > h
+    a = math.radians(angle)
+    d = pts - c
+    u = d @ np.array([math.cos(a), math.sin(a)])
+    v = d @ np.array([-math.sin(a), math.cos(a)])
+    inside = (u / (w / 2)) ** 2 + (v / (h / 2)) ** 2 <= 1.0
+    assert inside.mean() == pytest.approx(0.5, abs=0.015)
+    assert ellipse_params(pts[:2]) is None
+
+
+def test_figures_model_only_ellipses_when_users_lack_coordinates(tmp_path):
+    model = write_csv(synth_touches({"m": 320.0}, seed=8), tmp_path / "m.csv")
+    users = synth_touches({"a": 280.0, "b": 300.0}, seed=9).drop(columns=["x_m", "y_m"])
+    res = run_score(ScoreConfig(model_traces=model, users=write_csv(users, tmp_path / "u.csv")))
+    assert set(res.figures) == {"fig-wpm.png", "fig-cer.png", "fig-iki.png", "fig-touches-mid-air.png"}
+    assert "model only: the user data has no coordinates" in res.figures["fig-touches-mid-air.png"][0]
+    assert all(png[:4] == b"\x89PNG" for _, png in res.figures.values())
+
+
+def test_parquet_user_data(tmp_path):
+    pq = tmp_path / "users.parquet"
+    HAND_PHRASES.to_parquet(pq, index=False)
+    res = run_score(ScoreConfig(model_traces=write_csv(HAND_MODEL, tmp_path / "m.csv"), users=pq, figures=False))
+    assert rows_by_metric(res)["wpm"].z == pytest.approx(-0.44022, abs=1e-4)
+    assert res.inputs[1].n_rows == 5
