@@ -23,7 +23,7 @@ $(STAMP): pyproject.toml constraints.txt
 setup: $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/vkbd simulate --demo
+	$(VENV)/bin/vkbd simulate
 
 test: $(STAMP)
 	$(PY) -m pytest -q

@@ -43,3 +43,21 @@ def assert_user_error(proc, *fragments):
     assert "Traceback" not in proc.stderr + proc.stdout
     for f in fragments:
         assert f in proc.stderr, (f, proc.stderr)
+
+
+@pytest.fixture(scope="session")
+def random_policy(tmp_path_factory):
+    """An untrained actor exported like a real one: exercises loading and simulation mechanics, not quality."""
+    import torch
+
+    from vkbd.policy.actor import Actor
+    from vkbd.policy.io import save_policy
+
+    torch.manual_seed(0)
+    actor = Actor()
+    out = tmp_path_factory.mktemp("policy") / "random-mid-air"
+    meta = {"format": "vkbd-policy/1", "condition": "mid-air", "layout": "dudley2019-hex", "obs_dim": 24,
+            "act_dim": 7, "hidden": [256, 256], "stages": {"2": {"tolerance_m": 0.0}},
+            "noise": {"signal_sd": 0.1, "constant_sd": 0.02}, "control_dt_s": 0.02}
+    save_policy(out, actor.state_dict(), meta)
+    return out

@@ -102,9 +102,9 @@ def build_spec(layout: Layout, condition: Condition = "mid-air", arm: ArmConfig 
                         pos=[centre[0], centre[1], -KEY_THICKNESS_M - SURFACE_THICKNESS_M / 2])
         g.rgba = [0.45, 0.35, 0.25, 1.0]
 
-    # A camera behind and above the right shoulder, looking at the keyboard (videos).
-    target = np.asarray(layout.pose.position_m)
-    eye = np.array([-0.35, -0.45, 0.35])
+    # A camera in front, to the right of and above the keyboard, looking at keyboard and arm (videos).
+    target = np.asarray(layout.pose.position_m) * np.array([0.7, 1.0, 0.6])
+    eye = np.array([0.75, -0.55, 0.30])
     fwd = target - eye
     fwd /= np.linalg.norm(fwd)
     right = np.cross(fwd, [0, 0, 1.0])
@@ -112,7 +112,8 @@ def build_spec(layout: Layout, condition: Condition = "mid-air", arm: ArmConfig 
     up = np.cross(right, fwd)
     cam_R = np.stack([right, up, -fwd], axis=1)
     spec.worldbody.add_camera(name="overview", pos=eye.tolist(), quat=_quat_from_matrix(cam_R), fovy=50)
-    spec.worldbody.add_light(pos=[0.2, 0, 1.0], dir=[0, 0, -1], diffuse=[0.8, 0.8, 0.8])
+    spec.worldbody.add_light(pos=[0.3, -0.3, 1.0], dir=[0, 0.3, -1], diffuse=[0.9, 0.9, 0.9])
+    spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
     return spec
 
 

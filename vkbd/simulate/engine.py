@@ -55,8 +55,11 @@ def _fixed_curriculum(tolerance: float) -> Curriculum:
 
 
 def _run_batches(layout: Layout, condition: str, policy: LoadedPolicy, jobs: dict[str, list[np.ndarray]],
-                 seed: int) -> dict[str, list[list[Episode]]]:
-    """Type every job of both hands; returns, per hand and job, one Episode per character."""
+                 seed: int, paths: dict[str, list[list]] | None = None) -> dict[str, list[list[Episode]]]:
+    """Type every job of both hands; returns, per hand and job, one Episode per character.
+
+    With `paths`, also appends each job's fingertip position (keyboard frame, x y z) every control step.
+    """
     meta = policy.metadata
     noise = MotorNoise(**meta.get("noise", {}))
     task = TaskConfig(stage=2, noise=noise, control_dt_s=meta.get("control_dt_s", 0.02))
@@ -73,6 +76,8 @@ def _run_batches(layout: Layout, condition: str, policy: LoadedPolicy, jobs: dic
         for i in range(b.n):
             b.begin_phrase(i)
         batches[hand] = b
+        if paths is not None:
+            paths[hand] = [[] for _ in seqs]
     gen = torch.Generator().manual_seed(seed)
     while True:
         active = {hand: np.array([not s.finished for s in b.state]) for hand, b in batches.items()}
@@ -84,7 +89,13 @@ def _run_batches(layout: Layout, condition: str, policy: LoadedPolicy, jobs: dic
         for (hand, b), o in zip(batches.items(), obs):
             a = actions[start:start + len(o)]
             start += len(o)
+            serials = [s.serial for s in b.state]
             _, term, trunc, infos, _ = b.step(a, active=active[hand])
+            if paths is not None:
+                for i in np.flatnonzero(active[hand]):
+                    if b.state[i].serial != serials[i] or b.state[i].finished:
+                        continue  # the job ended this step and the arm was reset for the next one
+                    paths[hand][serials[i]].append(b.layout.to_keyboard(b.fingertip(i)).copy())
             for i in np.flatnonzero(term | trunc):
                 info = infos[i]
                 if "phrase_serial" not in info:
@@ -122,28 +133,36 @@ def simulate_chunk(args) -> tuple[list[dict], list[dict]]:
         for hand, (job, pos) in job_of.items():
             for k, j in enumerate(pos):
                 per_char[j] = episodes[hand][job][k]
-        t_ms, elapsed, prev_hand, touches = 0.0, 0.0, None, []
-        for j, ep in enumerate(per_char):
-            elapsed += ep.duration_s
-            if ep.key < 0:
-                continue  # nothing registered for this character: its time still passes
-            if prev_hand is None:
-                t_ms = 0.0  # total time counts from the first key
-            else:
-                scale = cfg.beta if hands[j] != prev_hand else 1.0
-                t_ms += 1000.0 * elapsed * scale
-            elapsed, prev_hand = 0.0, hands[j]
-            xy = np.array(ep.xy)
-            if hands[j] == LEFT:
-                xy = mirror_keyboard_xy(xy)
-            key = layout.keys[int(layout.key_at(xy))].label
-            touches.append(dict(dataset=cfg.dataset, participant=participant, condition=cfg.condition,
-                                phrase_id=phrase_id, repeat=repeat, stimulus=phrase, touch_index=len(touches),
-                                t_ms=round(t_ms, 3), x_m=float(xy[0]), y_m=float(xy[1]), key=key,
-                                intended=labels[j], hand=hands[j]))
+        touches = [dict(dataset=cfg.dataset, participant=participant, condition=cfg.condition, phrase_id=phrase_id,
+                        repeat=repeat, stimulus=phrase, touch_index=n, **t)
+                   for n, t in enumerate(compose_touches(layout, labels, hands, per_char, cfg.beta))]
         touch_rows += touches
         phrase_rows.append(phrase_row(cfg.dataset, participant, cfg.condition, phrase_id, repeat, phrase, touches))
     return touch_rows, phrase_rows
+
+
+def compose_touches(layout: Layout, labels: list[str], hands: list[str], per_char: list[Episode],
+                    beta: float = BETA) -> list[dict]:
+    """Interleave the hands' episodes into one timeline (Fig. 4 of the paper).
+
+    Time counts from the first touch; each later touch comes after the movement times of the characters
+    since the previous touch (an unregistered character's time still passes), scaled by beta when the
+    hand changes. Left-hand touches are reflected back onto the real keyboard.
+    """
+    t_ms, elapsed, prev_hand, touches = 0.0, 0.0, None, []
+    for j, ep in enumerate(per_char):
+        elapsed += ep.duration_s
+        if ep.key < 0:
+            continue
+        if prev_hand is not None:
+            t_ms += 1000.0 * elapsed * (beta if hands[j] != prev_hand else 1.0)
+        elapsed, prev_hand = 0.0, hands[j]
+        xy = np.array(ep.xy)
+        if hands[j] == LEFT:
+            xy = mirror_keyboard_xy(xy)
+        touches.append(dict(t_ms=round(t_ms, 3), x_m=float(xy[0]), y_m=float(xy[1]),
+                            key=layout.keys[int(layout.key_at(xy))].label, intended=labels[j], hand=hands[j]))
+    return touches
 
 
 def phrase_row(dataset, participant, condition, phrase_id, repeat, stimulus, touches: list[dict]) -> dict:
@@ -183,3 +202,31 @@ def simulate(layout: Layout, phrases: list[str], policy_dir, cfg: SimConfig, pro
     pdf = pd.DataFrame(rows).sort_values(["repeat", "phrase_id"], kind="stable").reset_index(drop=True)
     tdf = tdf.sort_values(["repeat", "phrase_id", "touch_index"], kind="stable").reset_index(drop=True)
     return tdf, pdf
+
+
+def word_trajectories(layout: Layout, condition: str, policy_dir, word: str, repeats: int, seed: int = 0,
+                      hands: int = 2) -> np.ndarray:
+    """Fingertip positions (keyboard frame, x y; left hand reflected back) while typing `word` `repeats` times."""
+    from vkbd.errors import VkbdError
+
+    policy = load_policy(policy_dir, condition)
+    bad = sorted({c for c in word if c not in layout.chars})
+    if bad or not word:
+        raise VkbdError(f"--kde-word {word!r}: the layout cannot type {', '.join(map(repr, bad)) or 'an empty word'}")
+    index = {k.label: i for i, k in enumerate(layout.keys)}
+    labels = [layout.label_of(c) for c in word]
+    hand_of = assign_hands(labels, layout, hands)
+    jobs: dict[str, list[np.ndarray]] = {RIGHT: [], LEFT: []}
+    for hand in (RIGHT, LEFT):
+        seq = np.array([index[l] for l, h in zip(labels, hand_of) if h == hand])
+        if len(seq):
+            jobs[hand] = [seq] * repeats
+    paths: dict[str, list[list]] = {}
+    _run_batches(layout, condition, policy, jobs, seed, paths=paths)
+    pts = []
+    for hand, per_job in paths.items():
+        for p in per_job:
+            if p:
+                a = np.array(p)[:, :2]
+                pts.append(mirror_keyboard_xy(a) if hand == LEFT else a)
+    return np.concatenate(pts)
