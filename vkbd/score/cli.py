@@ -44,19 +44,21 @@ def _print_table(result) -> None:
 def score_command(
     model_traces: Annotated[Path, typer.Argument(help="Model traces: per-touch CSV from `vkbd simulate` "
                                                        "(or its per-phrase table).", show_default=False)],
-    users: Annotated[Optional[Path], typer.Option("--users", help="User data CSV, per touch or per phrase "
+    users: Annotated[Optional[Path], typer.Option("--users", metavar="USERS.csv", help="User data CSV, per touch or per phrase "
                                                    "(see docs/traces.md).")] = None,
     reference: Annotated[Optional[list[str]], typer.Option(
-        "--reference", help="Built-in published users instead of --users: dudley2019-mid-air, "
+        "--reference", metavar="NAME", help="Built-in published users instead of --users: dudley2019-mid-air, "
                             "dudley2019-surface (repeatable with --by condition).")] = None,
     by: Annotated[str, typer.Option("--by", help="Score each condition separately: 'condition' "
                                                  "(or 'none').")] = "none",
     mapping: Annotated[Optional[list[str]], typer.Option(
-        "--map", help="Rename a user-data column, NEW=OLD (e.g. participant=PARTICIPANT_ID); repeatable.")] = None,
+        "--map", metavar="NEW=OLD", help="Rename a user-data column, NEW=OLD (e.g. participant=PARTICIPANT_ID); repeatable.")] = None,
     out_dir: Annotated[Optional[Path], typer.Option("-o", "--out", help="Write score.csv, score.json and the "
                                                     "figures (PNG) into this directory.")] = None,
     report: Annotated[Optional[Path], typer.Option("--report", help="Write one self-contained HTML report.")] = None,
-    layout: Annotated[Path, typer.Option("--layout", help="Layout JSON for the touch-ellipse figure.")] = default_layout_path(),
+    layout: Annotated[Optional[Path], typer.Option(
+        "--layout", help="Layout JSON drawn under the touch ellipses (default: the shipped "
+                         f"{default_layout_path().stem}).")] = None,
     bootstrap: Annotated[int, typer.Option("--bootstrap", help="Bootstrap resamples for the model mean's "
                                                                "95 % interval.")] = 2000,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the bootstrap.")] = 0,

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import re
+import shlex
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +26,7 @@ from vkbd.score.stats import BootstrapConfig, MetricScore, score_against_referen
 class ScoreConfig(BaseModel):
     """Options of one `vkbd score` run (validated before any file is read)."""
 
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", protected_namespaces=())
     model_traces: Path
     users: Path | None = None
     references: list[str] = Field(default_factory=list)
@@ -188,7 +189,7 @@ def run_score(cfg: ScoreConfig, layout=None) -> ScoreResult:
         figures = build_figures(fig_inputs, layout)
     inputs = [_info(model)] + ([_info(users)] if users else [])
     return ScoreResult(rows=rows, inputs=inputs, warnings=warnings, figures=figures, references=references,
-                       command=" ".join(["vkbd"] + sys.argv[1:]) if sys.argv and "vkbd" in sys.argv[0] else "")
+                       command=shlex.join(["vkbd"] + sys.argv[1:]) if sys.argv and "vkbd" in sys.argv[0] else "")
 
 
 def _load_layout(path: Path | None):
