@@ -3,7 +3,7 @@ SHELL := /bin/bash
 VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
-APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri chromium
+APT_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri chromium fonts-dejavu-core
 export MUJOCO_GL ?= egl
 
 .PHONY: setup demo test test-all bench clean

@@ -124,12 +124,13 @@ class Layout(BaseModel):
     name: str = Field(min_length=1)
     description: str = ""
     pose: Pose
+    rows: RowBlock | None = Field(None, description="compact form: rows of same-shaped keys, expanded into `keys`")
     keys: list[Key] = Field(default_factory=list)
 
     @model_validator(mode="before")
     @classmethod
     def _expand_rows(cls, data):
-        if isinstance(data, dict) and "rows" in data:
+        if isinstance(data, dict) and data.get("rows") is not None:
             data = dict(data)
             block = RowBlock.model_validate(data.pop("rows"))
             data["keys"] = block.expand() + list(data.get("keys", []))
