@@ -1,0 +1,70 @@
+"""Training smoke tests: the loop, checkpoint and exact resume, the export. Not quality."""
+
+import json
+
+import numpy as np
+import pytest
+
+from conftest import assert_user_error, run_cli
+from vkbd.policy.io import load_policy
+from vkbd.train import sac
+from vkbd.train.sac import Run, TrainConfig
+
+
+def small_config(tmp_path, **kw):
+    return TrainConfig(out=str(tmp_path / "run"), steps={1: 1600, 2: 800}, n_envs=4, gradient_steps=1,
+                       learning_starts=400, buffer_size=4000, batch_size=64, log_every_steps=400,
+                       checkpoint_every_s=1e9, **kw)
+
+
+def test_train_interrupt_checkpoint_and_resume(tmp_path, monkeypatch):
+    cfg = small_config(tmp_path)
+    original = sac.StageCallback._on_step
+
+    def interrupt_at_1000(self):
+        if self.run.stage == 1 and self.run.stage_steps() >= 1000:
+            raise KeyboardInterrupt  # what Ctrl-C does mid-run
+        return original(self)
+
+    monkeypatch.setattr(sac.StageCallback, "_on_step", interrupt_at_1000)
+    with pytest.raises(KeyboardInterrupt):
+        Run(cfg, resume=False).execute()
+    ckpt = tmp_path / "run" / "checkpoint"
+    state = json.loads((ckpt / "state.json").read_text())
+    assert state["stage_index"] == 0 and 1000 <= state["num_timesteps"] < 1600
+    saved_steps = state["num_timesteps"]
+    with np.load(ckpt / "replay.npz") as z:
+        saved_pos = int(z["pos"])
+    # the buffer holds every transition so far except the in-flight one (SB3 calls back before storing it)
+    assert saved_pos * cfg.n_envs == saved_steps - cfg.n_envs
+
+    monkeypatch.setattr(sac.StageCallback, "_on_step", original)
+    with pytest.raises(Exception, match="already holds a training run"):
+        Run(cfg, resume=False)
+    run = Run(cfg, resume=True)
+    state = run.execute()
+    assert state["stage_done"]["1"]["steps"] == 1600  # resumed at saved_steps, not from 0
+    assert state["stage_done"]["2"]["steps"] == 800
+    assert run.model.num_timesteps == 2400
+    log = (tmp_path / "run" / "log.csv").read_text().splitlines()
+    assert log[0].startswith("wall_s,step,stage") and len(log) > 3
+    pol = load_policy(tmp_path / "run" / "policy", "mid-air")
+    meta = pol.metadata
+    assert meta["condition"] == "mid-air" and meta["stages"]["1"]["steps"] == 1600
+    for k in ("vkbd", "mujoco", "stable-baselines3", "torch"):
+        assert k in meta["versions"]
+    assert meta["noise"] == {"signal_sd": 0.1, "constant_sd": 0.02} and len(meta["sha256"]) == 64
+    # a stage-2 run started from the stage-1 checkpoint of another run
+    cfg2 = small_config(tmp_path, stages=[2], init_from=str(tmp_path / "run"), condition="surface")
+    cfg2 = cfg2.model_copy(update={"out": str(tmp_path / "run2")})
+    st = Run(cfg2, resume=False).execute()
+    assert st["stage_done"]["2"]["steps"] == 800 and st["init_from"] == str(tmp_path / "run")
+    assert load_policy(tmp_path / "run2" / "policy", "surface").metadata["init_from"] == str(tmp_path / "run")
+
+
+def test_train_cli_errors(tmp_path):
+    assert_user_error(run_cli("train", "--stage", "3"), "--stage")
+    assert_user_error(run_cli("train", "--condition", "water"), "water")
+    assert_user_error(run_cli("train", "--resume", "--out", tmp_path / "none"), "no checkpoint")
+    assert_user_error(run_cli("train", "--stage", "2", "--out", tmp_path / "x"), "--init-from")
+    assert_user_error(run_cli("train", "--corpus", tmp_path / "nope.txt", "--out", tmp_path / "y"), "nope.txt")
