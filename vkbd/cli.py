@@ -27,6 +27,7 @@ def _register() -> None:
     from vkbd.score.cli import score_command
     from vkbd.tune.cli import tune_app
     from vkbd.decode.cli import decode_command, lm_app
+    from vkbd.sweep.cli import sweep_command
 
     app.add_typer(layout_app, name="layout", help="Validate, compile (to MJCF) and draw keyboard layouts.")
     app.command("train", help="Train a typing policy (SAC, two-stage curriculum).")(train_command)
@@ -35,6 +36,7 @@ def _register() -> None:
     app.add_typer(tune_app, name="tune", help="Tune decoder parameters by Bayesian optimisation.")
     app.command("decode", help="Decode touch traces into text with the map-based decoder.")(decode_command)
     app.add_typer(lm_app, name="lm", help="Build the language models the decoder uses.")
+    app.command("sweep", help="Sweep key size, distance and tilt; simulate each variant (dask).")(sweep_command)
 
 
 _register()
