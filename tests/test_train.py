@@ -59,7 +59,9 @@ def test_train_interrupt_checkpoint_and_resume(tmp_path, monkeypatch):
     cfg2 = cfg2.model_copy(update={"out": str(tmp_path / "run2")})
     st = Run(cfg2, resume=False).execute()
     assert st["stage_done"]["2"]["steps"] == 800 and st["init_from"] == str(tmp_path / "run")
-    assert load_policy(tmp_path / "run2" / "policy", "surface").metadata["init_from"] == str(tmp_path / "run")
+    meta2 = load_policy(tmp_path / "run2" / "policy", "surface").metadata
+    assert meta2["init_from"] == str(tmp_path / "run")
+    assert meta2["stages"]["1"]["steps"] == 1600 and meta2["stages"]["1"]["condition"] == "mid-air"
 
 
 def test_train_cli_errors(tmp_path):

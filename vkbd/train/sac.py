@@ -258,8 +258,14 @@ class Run:
             if first_build and self.resume:
                 load_checkpoint(_ckpt_dir(self.out), self.model)
             elif first_build and cfg.init_from:
-                load_checkpoint(Path(cfg.init_from) / "checkpoint", self.model, with_buffer=False)
+                init_state = load_checkpoint(Path(cfg.init_from) / "checkpoint", self.model, with_buffer=False)
                 self.state["init_from"] = cfg.init_from
+                # The stages done there are part of this policy's history (metadata: steps per stage).
+                for s, done in init_state.get("stage_done", {}).items():
+                    if int(s) not in cfg.stages:
+                        self.state["stage_done"][s] = dict(done, run=cfg.init_from,
+                                                           condition=init_state["config"]["condition"])
+                self.state["wall_s_init_from"] = init_state.get("wall_s", 0.0)
             if not self.resume:  # a fresh stage starts counting here; a resumed one kept its start
                 self.state["stage_start"] = int(self.model.num_timesteps)
             self.stage_t0 = time.monotonic()
@@ -315,6 +321,7 @@ class Run:
             "seed": cfg.seed,
             "n_envs": cfg.n_envs, "gradient_steps": cfg.gradient_steps,
             "wall_s": round(self.wall_s(), 1),
+            "wall_s_including_init_from": round(self.wall_s() + self.state.get("wall_s_init_from", 0.0), 1),
             "versions": {"vkbd": __version__, "mujoco": mujoco.__version__,
                          "stable-baselines3": stable_baselines3.__version__, "torch": torch.__version__},
         }
