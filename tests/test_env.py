@@ -208,3 +208,14 @@ def test_vec_env_steps_and_reports_terminal_observations():
             assert infos[i]["terminal_observation"].shape == (OBS_SIZE,)
             assert "episode_success" in infos[i]
     assert dones > 0 and np.all(np.isfinite(obs))
+
+
+def test_registered_with_gymnasium():
+    import gymnasium as gym
+
+    import vkbd.env  # noqa: F401  (registers)
+
+    env = gym.make("vkbd/Typing-v0", condition="surface")
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (OBS_SIZE,)
+    env.close()
