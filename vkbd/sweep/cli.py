@@ -52,7 +52,7 @@ def sweep_command(
                       decoder_params=decoder_params, lowercase=lowercase, skip_unsupported=skip_unsupported,
                       resume=resume)
     plan = plan_sweep(cfg)
-    err = Console(stderr=True)
+    err = Console(stderr=True, soft_wrap=True)  # long lines stay whole (and greppable)
     for w in plan.warnings:
         err.print(f"[yellow]warning:[/] {w}", highlight=False)
     for v in plan.variants:

@@ -1,0 +1,250 @@
+"""`vkbd sweep`: grid parsing, variants, and real dask execution (LocalCluster, 2 worker processes).
+
+Simulation uses the shipped mid-air policy when it exists, else an untrained one (which rarely hits keys,
+so phrases stay 2-3 characters long to keep each task short).
+"""
+
+import json
+import logging
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from conftest import ROOT, assert_user_error, run_cli
+from vkbd.errors import VkbdError
+from vkbd.sweep.grid import grid_points, parse_param, parse_params
+
+LAYOUT = ROOT / "layouts" / "dudley2019-hex.json"
+SHIPPED = ROOT / "policies" / "mid-air"
+
+
+@pytest.fixture(scope="module")
+def policy(random_policy):
+    return SHIPPED if (SHIPPED / "metadata.json").is_file() else random_policy
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """A real LocalCluster with 2 worker processes, shared by the tests that pass --scheduler."""
+    from distributed import Client, LocalCluster
+
+    lc = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                      silence_logs=logging.WARNING)
+    client = Client(lc)
+    try:
+        yield lc, client
+    finally:
+        client.close()
+        lc.close()
+
+
+def _phrases(tmp_path, *lines):
+    p = tmp_path / "phrases.txt"
+    p.write_text("\n".join(lines) + "\n")
+    return p
+
+
+def _records(out):
+    return [json.loads(line) for line in (out / "results.jsonl").read_text().splitlines()]
+
+
+# ---- grid ------------------------------------------------------------------------------------------------
+def test_grid_parsing():
+    assert parse_param("key_scale=0.6:1.4:0.1").values == (0.6, 0.7, 0.8, 0.9, 1.0, 1.1, 1.2, 1.3, 1.4)
+    assert parse_param("tilt_deg=0:40:10").values == (0.0, 10.0, 20.0, 30.0, 40.0)
+    assert parse_param("distance_m=0.3:0.5:0.15").values == (0.3, 0.45)  # stop off the grid: not included
+    assert parse_param("tilt_deg=-10, 5,30").values == (-10.0, 5.0, 30.0)
+    assert parse_param("distance_m=0.4").values == (0.4,)
+    pts = grid_points(parse_params(["key_scale=0.8:1.0:0.2", "tilt_deg=0,20,40"]))
+    assert [p.index for p in pts] == list(range(6))
+    assert pts[0].as_dict == {"key_scale": 0.8, "tilt_deg": 0.0}
+    assert pts[4].as_dict == {"key_scale": 1.0, "tilt_deg": 20.0}  # first parameter varies slowest
+    assert pts[4].label == "key_scale=1, tilt_deg=20"
+
+
+@pytest.mark.parametrize("specs, fragment", [
+    (["key_scale"], "expected NAME=START:STOP:STEP"),
+    (["size=1"], "unknown parameter 'size'"),
+    (["key_scale="], "no values"),
+    (["key_scale=0.6:1.4"], "three numbers"),
+    (["key_scale=0.6:1.4:0"], "step must be positive"),
+    (["key_scale=1.4:0.6:0.1"], "stop 0.6 is below start 1.4"),
+    (["key_scale=0.6:x:0.1"], "stop 'x' is not a number"),
+    (["key_scale=0:1:0.5"], "key_scale = 0 is outside (0, 10]"),
+    (["tilt_deg=0:120:30"], "tilt_deg = 120 is outside [-90, 90]"),
+    (["distance_m=0.4,,0.5"], "empty value"),
+    (["distance_m=0.4,0.4"], "0.4 given twice"),
+    (["distance_m=nan"], "not a finite number"),
+    (["key_scale=0.01:1.5:0.001"], "more than the 200 allowed"),
+    (["key_scale=1", "key_scale=2"], "already swept by --param key_scale=1"),
+    ([], "give at least one"),
+])
+def test_bad_grid_specs(specs, fragment):
+    with pytest.raises(VkbdError) as exc:
+        parse_params(specs)
+    assert fragment in str(exc.value)
+    assert "--param" in str(exc.value)
+
+
+def test_cli_errors_before_any_cluster(tmp_path, policy):
+    phrases = _phrases(tmp_path, "ab")
+    assert_user_error(run_cli("sweep", LAYOUT, phrases, "--param", "key_scale=1:0.5:0.1"), "--param key_scale=1:0.5:0.1",
+                      "below start")
+    assert_user_error(run_cli("sweep", LAYOUT, phrases, "--param", "key_scale=1", "--policy", policy,
+                              "--condition", "surface", "-o", tmp_path / "o"), "trained for condition 'mid-air'")
+    assert not (tmp_path / "o").exists()
+
+
+# ---- execution -------------------------------------------------------------------------------------------
+def test_three_point_sweep(tmp_path, policy):
+    """The default path: the command starts its own LocalCluster (2 workers) and closes it."""
+    from vkbd.layout import load_layout
+    from vkbd.simulate.engine import SimConfig, simulate
+
+    texts = ["ab", "hi", "ce"]
+    out = tmp_path / "out"
+    proc = run_cli("sweep", LAYOUT, _phrases(tmp_path, *texts), "--param", "key_scale=0.8:1.2:0.2", "--policy",
+                   policy, "--workers", "2", "--shard-size", "2", "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    assert "on 2 worker(s)" in proc.stderr
+    summary = pd.read_csv(out / "summary.csv")
+    assert list(summary.columns) == ["point", "key_scale", "status", "metric", "mean", "ci95_low", "ci95_high", "n", "note"]
+    assert len(summary) == 3 * 3 and set(summary.metric) == {"wpm", "cer_pct", "iki_ms"}
+    assert sorted(set(summary.key_scale)) == [0.8, 1.0, 1.2] and set(summary.status) == {"ok"}
+    cer = summary[summary.metric == "cer_pct"]
+    assert (cer.n == 3).all() and ((cer.ci95_low <= cer["mean"]) & (cer["mean"] <= cer.ci95_high)).all()
+    phrases = pd.read_csv(out / "phrases.csv", keep_default_na=False, na_values=[""])
+    assert len(phrases) == 9 and sorted(phrases.phrase_id.unique()) == [0, 1, 2]
+    # the cluster's result for a shard is exactly a direct simulation of that variant with the shard's seed
+    variant = load_layout(LAYOUT).scaled(key_scale=1.2)
+    _, direct = simulate(variant, texts[2:], policy, SimConfig(condition="mid-air", seed=1, workers=1))
+    got = phrases[(phrases.key_scale == 1.2) & (phrases.phrase_id == 2)].iloc[0]
+    assert (got.typed if isinstance(got.typed, str) else "") == direct.typed[0] and np.isclose(got.cer, direct.cer[0])
+    assert np.allclose(cer["mean"], [100 * phrases[phrases.key_scale == k].cer.mean() for k in (0.8, 1.0, 1.2)])
+    assert {f.name for f in (out / "plots").iterdir()} == {"wpm_vs_key_scale.png", "cer_pct_vs_key_scale.png",
+                                                          "iki_ms_vs_key_scale.png"}
+    rec = (out / "recommendation.txt").read_text()
+    assert rec.startswith("recommendation: key_scale=") and "smallest key size whose CER" in rec
+    assert rec.strip() in proc.stdout
+    assert all(r["status"] == "ok" and r["attempts"] == 1 for r in _records(out))
+
+
+def test_unreachable_variant_reported(tmp_path, policy, cluster):
+    out = tmp_path / "out"
+    proc = run_cli("sweep", LAYOUT, _phrases(tmp_path, "ab", "hi"), "--param", "distance_m=0.4,0.7", "--policy",
+                   policy, "--scheduler", cluster[0].scheduler_address, "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    assert "unreachable: distance_m=0.7: key" in proc.stderr
+    s = pd.read_csv(out / "summary.csv")
+    far = s[s.distance_m == 0.7]
+    assert len(far) == 3 and set(far.status) == {"unreachable"} and far["mean"].isna().all() and (far.n == 0).all()
+    assert far.note.str.contains("beyond the arm's reach").all()
+    assert set(s[s.distance_m == 0.4].status) == {"ok"}
+    assert {r["point"] for r in _records(out)} == {0}  # nothing simulated for the unreachable point
+    assert "1 grid point(s) out of reach" in proc.stdout
+
+
+def test_task_errors_are_retried_once_then_reported(tmp_path, cluster):
+    """The retry loop on a real cluster: a transient failure is retried, a persistent one reported."""
+    from vkbd.sweep.runner import execute
+
+    marker = tmp_path / "failed-once"
+
+    def flaky(x):
+        if not os.path.exists(marker):
+            open(marker, "w").close()
+            raise RuntimeError("transient")
+        return x * 2
+
+    def broken(x):
+        raise ValueError(f"bad input {x}")
+
+    done, retried = {}, []
+    execute(cluster[1], [("a", 1), ("b", 2)], flaky, lambda t, a, r, e: done.__setitem__(t, (a, r, e)),
+            on_retry=lambda t, a, e: retried.append((t, a)))
+    assert len(retried) == 1 and {t: (a, r) for t, (a, r, _) in done.items() if t != retried[0][0]} != {}
+    assert {t: r for t, (_, r, _) in done.items()} == {"a": 2, "b": 4}
+    assert done[retried[0][0]][0] == 2  # the failed task succeeded on its second attempt
+    done.clear()
+    execute(cluster[1], [("c", 3)], broken, lambda t, a, r, e: done.__setitem__(t, (a, r, e)))
+    attempts, result, error = done["c"]
+    assert attempts == 2 and result is None and "bad input 3" in str(error)
+
+
+def test_worker_killed_mid_run(tmp_path, policy, cluster):
+    """SIGKILL the worker running a sweep task: the task runs again elsewhere and the sweep completes."""
+    lc, client = cluster
+    out = tmp_path / "out"
+    pids = client.run(os.getpid)
+    phrases = _phrases(tmp_path, "abc", "hid", "cef", "dog", "bad", "fig")
+    proc = subprocess.Popen([sys.executable, "-m", "vkbd", "sweep", LAYOUT, phrases, "--param",
+                             "key_scale=0.9,1.1", "--policy", policy, "--repeats", "2", "--shard-size", "3",
+                             "--scheduler", lc.scheduler_address, "-o", out],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    killed = None
+    try:
+        deadline = time.monotonic() + 60
+        while killed is None and time.monotonic() < deadline and proc.poll() is None:
+            for addr, keys in client.processing().items():
+                keys = [k for k in keys if str(k).startswith("vkbd-sweep-")]
+                if keys and addr in pids:
+                    os.kill(pids[addr], signal.SIGKILL)
+                    killed = (pids[addr], str(keys[0]).split("-")[3] + "-" + str(keys[0]).split("-")[4])
+                    break
+            time.sleep(0.01)
+        stdout, stderr = proc.communicate(timeout=90)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert killed is not None, "no sweep task was seen running"
+    assert proc.returncode == 0, stderr
+    recs = {r["task"]: r for r in _records(out)}
+    assert len(recs) == 4 and all(r["status"] == "ok" for r in recs.values())
+    assert recs[killed[1]]["pid"] != killed[0]  # it was computed again, by another (or the restarted) worker
+    assert set(pd.read_csv(out / "summary.csv").status) == {"ok"}
+    client.wait_for_workers(2, timeout=60)  # the nanny restarted the killed worker for the next tests
+
+
+def test_interrupted_run_keeps_results_and_resumes(tmp_path, policy, cluster):
+    out = tmp_path / "out"
+    phrases = _phrases(tmp_path, "ab", "hi", "ce", "do")
+    args = ["sweep", LAYOUT, phrases, "--param", "key_scale=0.6:1.6:0.2", "--policy", policy, "--shard-size", "2",
+            "--scheduler", cluster[0].scheduler_address, "-o", out]
+    total = 6 * 2
+    env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    proc = subprocess.Popen([sys.executable, "-m", "vkbd", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    results = out / "results.jsonl"
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            if results.is_file() and len(results.read_text().splitlines()) >= 2:
+                proc.send_signal(signal.SIGINT)  # Ctrl-C
+                break
+            time.sleep(0.02)
+        _, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, stderr
+    kept = results.read_text().splitlines()
+    assert 2 <= len(kept) < total, "the run should have been stopped midway"
+    assert not (out / "summary.csv").exists()
+    with open(results, "a") as fh:
+        fh.write('{"task": "p0005-s0')  # a line cut short by a kill
+    assert_user_error(run_cli(*args), "already holds a sweep", "--resume")
+    assert_user_error(run_cli(*args, "--resume", "--repeats", "2"), "--resume", "repeats differs")
+    proc = run_cli(*args, "--resume")
+    assert proc.returncode == 0, proc.stderr
+    assert f"{len(kept)} already finished (--resume)" in proc.stderr
+    lines = results.read_text().splitlines()
+    assert lines[:len(kept)] == kept and len(lines) == total  # finished results kept as they were, none twice
+    assert {json.loads(x)["task"] for x in lines} == {f"p{p:04d}-s{s:03d}" for p in range(6) for s in range(2)}
+    s = pd.read_csv(out / "summary.csv")
+    assert set(s.status) == {"ok"} and (s[s.metric == "cer_pct"].n == 4).all()
