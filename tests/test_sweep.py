@@ -248,3 +248,29 @@ def test_interrupted_run_keeps_results_and_resumes(tmp_path, policy, cluster):
     assert {json.loads(x)["task"] for x in lines} == {f"p{p:04d}-s{s:03d}" for p in range(6) for s in range(2)}
     s = pd.read_csv(out / "summary.csv")
     assert set(s.status) == {"ok"} and (s[s.metric == "cer_pct"].n == 4).all()
+
+
+def test_decoder_params_add_cer_corr(tmp_path, policy, cluster):
+    from vkbd.decode.decoder import cer
+    from vkbd.sweep.grid import parse_params
+    from vkbd.sweep.runner import SweepConfig, plan_sweep
+
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"lam": 5}')
+    phrases = _phrases(tmp_path, "of", "an")
+    with pytest.raises(VkbdError, match="lam"):
+        plan_sweep(SweepConfig(layout=LAYOUT, phrases=phrases, params=tuple(parse_params(["key_scale=1"])),
+                               out_dir=tmp_path / "x", policy=policy, decoder_params=bad))
+    params = tmp_path / "p.json"
+    params.write_text('{"params": {"lam": 0.6}}')  # the form `vkbd tune decoder` writes
+    out = tmp_path / "out"
+    proc = run_cli("sweep", LAYOUT, phrases, "--param", "key_scale=1", "--policy", policy, "--decoder-params",
+                   params, "--scheduler", cluster[0].scheduler_address, "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    df = pd.read_csv(out / "phrases.csv", keep_default_na=False, na_values=[""])
+    assert len(df) == 2 and {"decoded", "cer_corr"} <= set(df.columns)
+    for r in df.itertuples():
+        assert np.isclose(r.cer_corr, cer(r.stimulus, r.decoded if isinstance(r.decoded, str) else ""))
+    s = pd.read_csv(out / "summary.csv")
+    assert np.isclose(s[s.metric == "cer_corr_pct"]["mean"].iloc[0], 100 * df.cer_corr.mean())
+    assert "whose CER_corr stays within 1 point" in (out / "recommendation.txt").read_text()
