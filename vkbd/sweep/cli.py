@@ -83,7 +83,8 @@ def sweep_command(
     wall = time.monotonic() - t0
     report = write_report(plan, records)
     _print_summary(plan, report)
-    done = sum(len(r["rows"]) for r in records.values() if r["status"] == "ok" and r["task"] in {t.task_id for t in todo})
+    ran = {t.task_id for t in todo}
+    done = sum(len(r["rows"]) for r in records.values() if r["status"] == "ok" and r["task"] in ran)
     if todo:
         typer.echo(f"simulated {done} phrase(s) in {wall:.1f} s ({done / wall * 60:.0f} phrases/min)")
     typer.echo(f"wrote {out_dir}/summary.csv, phrases.csv, recommendation.txt and "
