@@ -94,7 +94,10 @@ def main() -> None:
 
     wall, tm, res = run(SessionSpec(traces=str(tmp / "tune.csv")), args.evaluations, "tune-fast")
     print(f"tuning run, {args.evaluations} evaluations x {args.phrases} phrases, {args.workers} workers: "
-          f"{wall:.1f} s wall (skopt ask {tm['ask_s']:.1f} s, evaluations {tm['evaluate_s']:.1f} s incl. worker start-up)")
+          f"{wall:.1f} s wall (skopt ask {tm['ask_s']:.1f} s, tell {tm['tell_s']:.1f} s, evaluations "
+          f"{tm['evaluate_s']:.1f} s incl. worker start-up)")
+    per_round = res.history.groupby("round")["ask_s"].first()
+    print("ask s per round: " + ", ".join(f"{v:.1f}" for v in per_round))
     wall_b, tm_b, _ = run(SessionSpec(traces=str(tmp / "tune.csv"), reference=True), args.baseline_evaluations,
                           "tune-ref")
     per_fast = tm["evaluate_s"] / args.evaluations

@@ -114,3 +114,23 @@ def test_process_pool_evaluation(traces):
     finally:
         ex.shutdown()
     assert ys == [evaluate_params(x, spec) for x in xs]
+
+
+def _blas_threads(_=None) -> list[int]:
+    from threadpoolctl import threadpool_info
+
+    return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+
+
+def test_optimizer_and_workers_use_one_blas_thread():
+    """Multi-threaded BLAS on the tiny GP matrices made ask() ~3.5x slower on a loaded 2-core machine."""
+    from vkbd.tune.tuner import default_executor, single_blas_thread
+
+    with single_blas_thread():
+        assert set(_blas_threads()) <= {1}
+    ex = default_executor(2)
+    try:
+        per_worker = list(ex.map(_blas_threads, [0, 1]))
+    finally:
+        ex.shutdown()
+    assert all(set(t) <= {1} for t in per_worker)

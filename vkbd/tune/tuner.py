@@ -4,6 +4,12 @@ skopt `Optimizer` with a GP base estimator, GP-Hedge acquisition optimised by L-
 `ask(n_points=parallel, strategy="cl_min")` per round; each round's evaluations go to an executor
 (process pool by default; anything with `map(fn, *iterables)` works, e.g. a dask client wrapper).
 The history CSV is rewritten (temp + rename) after every round, so `--resume` can continue from it.
+
+BLAS threads: the optimizer's linear algebra (GP fits, acquisition predictions, L-BFGS-B) is on
+matrices of at most ~100 x 100 (x 10,000 candidates), where multi-threaded OpenBLAS only adds
+synchronisation; on a 2-core machine with another job on one core its spinning threads made each
+`ask` 4-7x slower. `tune` therefore runs the optimizer, and each worker process, with one BLAS
+thread (`threadpoolctl`); the computation and its results are otherwise unchanged (docs/decoder.md).
 """
 
 from __future__ import annotations
@@ -66,8 +72,25 @@ class SerialExecutor:
         pass
 
 
+def single_blas_thread():
+    """Context manager: BLAS (OpenBLAS/MKL, numpy's and scipy's) limited to one thread inside it."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
+_WORKER_LIMITS = []
+
+
+def _init_worker() -> None:
+    """Worker processes: one BLAS thread each (the pool already runs one process per core)."""
+    _WORKER_LIMITS.append(single_blas_thread())  # kept referenced for the life of the process
+
+
 def default_executor(workers: int) -> Executor | SerialExecutor:
-    return SerialExecutor() if workers <= 1 else ProcessPoolExecutor(max_workers=workers)
+    if workers <= 1:
+        return SerialExecutor()
+    return ProcessPoolExecutor(max_workers=workers, initializer=_init_worker)
 
 
 def read_history(path: Path) -> pd.DataFrame:
@@ -159,25 +182,32 @@ def tune(spec: SessionSpec, cfg: TuneConfig, out: Path, eval_spec: SessionSpec |
     opt = Optimizer(search_space(), base_estimator="GP", acq_func="gp_hedge", acq_optimizer="lbfgs",
                     random_state=cfg.seed)
     if len(history):
-        opt.tell([_plain(r) for r in history[PARAM_NAMES].itertuples(index=False)],
-                 history["cer_corr"].astype(float).tolist())
+        with single_blas_thread():
+            opt.tell([_plain(r) for r in history[PARAM_NAMES].itertuples(index=False)],
+                     history["cer_corr"].astype(float).tolist())
     workers = cfg.workers or min(cfg.parallel, os.cpu_count() or 1)
     ex = executor_factory(workers)
-    t_ask = t_eval = 0.0
+    t_ask = t_eval = t_tell = 0.0
     t0 = time.perf_counter()
     try:
         rnd = int(history["round"].max()) + 1 if len(history) else 0
         while len(history) < cfg.iterations:
             n = min(cfg.parallel, cfg.iterations - len(history))
             ta = time.perf_counter()
-            xs = [_plain(x) for x in opt.ask(n_points=n, strategy="cl_min")]
+            with single_blas_thread():
+                xs = [_plain(x) for x in opt.ask(n_points=n, strategy="cl_min")]
             ask_s = time.perf_counter() - ta
             te = time.perf_counter()
             ys = [float(y) for y in ex.map(evaluate_params, xs, [spec] * len(xs))]
             round_s = time.perf_counter() - te
             t_ask += ask_s
             t_eval += round_s
-            opt.tell(xs, ys)
+            # tell() refits the GP although ask(n_points=...) refits a copy anyway: that fit is what
+            # updates gp_hedge's gains (the copy inherits them), so it is kept; timed as tell_s.
+            tt = time.perf_counter()
+            with single_blas_thread():
+                opt.tell(xs, ys)
+            t_tell += time.perf_counter() - tt
             rows = pd.DataFrame([[len(history) + i, rnd, *x, y, round(ask_s, 3), round(round_s, 3)]
                                  for i, (x, y) in enumerate(zip(xs, ys))], columns=HISTORY_COLUMNS)
             history = rows if history.empty else pd.concat([history, rows], ignore_index=True)
@@ -189,7 +219,8 @@ def tune(spec: SessionSpec, cfg: TuneConfig, out: Path, eval_spec: SessionSpec |
         i_best = int(history["cer_corr"].astype(float).idxmin())
         best = DecoderParams.from_list(_plain(history.loc[i_best, PARAM_NAMES].tolist()))
         best_y = float(history.loc[i_best, "cer_corr"])
-        timings = dict(total_s=round(time.perf_counter() - t0, 2), ask_s=round(t_ask, 2), evaluate_s=round(t_eval, 2))
+        timings = dict(total_s=round(time.perf_counter() - t0, 2), ask_s=round(t_ask, 2), tell_s=round(t_tell, 2),
+                       evaluate_s=round(t_eval, 2))
         summary: dict = dict(params=best.model_dump(), cer_corr=best_y, evaluations=len(history),
                              traces=spec.traces, seed=cfg.seed, timings_this_invocation=timings)
         if eval_spec is not None or cfg.baseline_random:
