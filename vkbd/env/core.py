@@ -164,7 +164,9 @@ class TypingBatch:
         return np.stack([self.observe(i) for i in range(self.n)])
 
     def seed(self, seed: int) -> None:
+        """Start over: same seed, same episodes (and the same phrase serial numbers)."""
         self.rng = np.random.default_rng(seed)
+        self.phrases_begun = 0
 
     def step(self, actions: np.ndarray, active: np.ndarray | None = None):
         """One control step for every (active) env. Returns reward, terminated, truncated, infos, hits.
