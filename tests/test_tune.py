@@ -134,3 +134,29 @@ def test_optimizer_and_workers_use_one_blas_thread():
     finally:
         ex.shutdown()
     assert all(set(t) <= {1} for t in per_worker)
+
+
+def test_tune_cli_on_a_dask_scheduler(traces, tmp_path):
+    """`vkbd tune decoder --scheduler ADDRESS` evaluates its points on an existing dask cluster."""
+    import os
+    import subprocess
+    import sys
+
+    from distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        out = tmp_path / "t"
+        proc = subprocess.run([sys.executable, "-m", "vkbd", "tune", "decoder", str(traces / "tune.csv"),
+                               "--iterations", "4", "--parallel", "4", "--scheduler", cluster.scheduler_address,
+                               "-o", str(out)], capture_output=True, text=True, env=dict(os.environ), timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        history = pd.read_csv(out / "history.csv")
+        assert len(history) == 4 and history["cer_corr"].between(0, 1).all()
+        # the cluster really did the work
+        assert any("evaluate_params" in str(k) for k in client.run_on_scheduler(
+            lambda dask_scheduler: list(dask_scheduler.task_prefixes)))
+    proc = subprocess.run([sys.executable, "-m", "vkbd", "tune", "decoder", str(traces / "tune.csv"),
+                           "--iterations", "4", "--scheduler", "tcp://127.0.0.1:1", "-o", str(tmp_path / "u")],
+                          capture_output=True, text=True, env=dict(os.environ), timeout=120)
+    assert proc.returncode == 2 and "--scheduler tcp://127.0.0.1:1" in proc.stderr and "Traceback" not in proc.stderr

@@ -15,6 +15,19 @@ def _group() -> None:
     """Tune decoder parameters."""  # a callback keeps this a command group even with a single command
 
 
+class _Borrowed:
+    """A cluster executor lent to `tune` for the run: `tune` shuts its executor down, the cluster stays ours."""
+
+    def __init__(self, ex):
+        self.ex = ex
+
+    def map(self, fn, *iterables):
+        return self.ex.map(fn, *iterables)
+
+    def shutdown(self, wait: bool = True) -> None:
+        pass
+
+
 @tune_app.command("decoder")
 def tune_decoder_command(
     traces: Path = typer.Argument(..., help="traces to tune on (e.g. the model's, docs/traces.md)"),
@@ -28,6 +41,9 @@ def tune_decoder_command(
     resume: bool = typer.Option(False, "--resume", help="continue from OUTPUT/history.csv"),
     layout: Optional[Path] = typer.Option(None, "--layout", help="layout JSON (default: the shipped default)"),
     lm: Optional[Path] = typer.Option(None, "--lm", help="language-model dir (default: built-in)"),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler", help=(
+        "evaluate the points on this dask.distributed scheduler (tcp://HOST:8786); its workers must be able "
+        "to read the trace files at the same paths")),
 ) -> None:
     """Tune the decoder's five parameters by Bayesian optimisation (mean CER_corr)."""
     from vkbd.decode.session import Session, SessionSpec
@@ -45,7 +61,14 @@ def tune_decoder_command(
         Session(eval_spec)
     cfg = TuneConfig(iterations=iterations, parallel=parallel, workers=workers, seed=seed,
                      baseline_random=baseline_random, resume=resume)
-    res = tune(spec, cfg, output, eval_spec, log=lambda s: typer.echo(s, err=True))
+    log = lambda s: typer.echo(s, err=True)  # noqa: E731
+    if scheduler is None:
+        res = tune(spec, cfg, output, eval_spec, log=log)
+    else:
+        from vkbd.sweep.cluster import cluster_executor
+
+        with cluster_executor(scheduler) as ex:
+            res = tune(spec, cfg, output, eval_spec, log=log, executor_factory=lambda _workers: _Borrowed(ex))
     s = res.timings
     typer.echo(f"best CER_corr {100 * res.best_cer_corr:.2f} % with {res.best.model_dump()} -> {output}/best.json")
     if "eval" in s:
