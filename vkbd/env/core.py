@@ -193,6 +193,9 @@ class TypingBatch:
             hit: Hit | None = None
             for sub in range(self.substeps):
                 mujoco.mj_step(self.model, d)
+                if d.ncon == 0:  # fast path of register_contacts: nothing touches anything
+                    s.armed = True
+                    continue
                 h = self.register_contacts(i, (s.steps * self.substeps + sub + 1) * self.model.opt.timestep)
                 if h is not None and hit is None:
                     hit = h
@@ -229,8 +232,12 @@ class TypingBatch:
                 success = hit is not None and hit.correct
             timeout = not done and s.steps >= self.max_steps
             if done or timeout:
-                terminated[i] = done
-                truncated[i] = timeout
+                # Stage 2: no hit within the time limit *is* a wrong hit, a terminal outcome. Bootstrapping
+                # through it (a plain time-limit truncation) let SAC's critic drift upwards without bound in
+                # the hit-free states a degrading policy visits (measured: Q ~ +30 with 0.5 % success).
+                stage2_timeout = timeout and task.stage == 2
+                terminated[i] = done or stage2_timeout
+                truncated[i] = timeout and not stage2_timeout
                 self.curriculum.record(success)
                 info["episode_success"] = success
                 info["episode_steps"] = s.steps

@@ -23,7 +23,7 @@ the target's centre, `reward_wrong` for any other hit or for no hit within the e
 
 ## Termination
 Stage 1: the fingertip enters the sphere (terminated) or 3 s pass (truncated).
-Stage 2: the first key hit (terminated) or 3 s (truncated, counted as wrong).
+Stage 2: the first key hit or 3 s without one (both terminated; the latter counts as wrong).
 An episode is one character; the arm is reset only when the phrase is finished.
 
 ## Arguments

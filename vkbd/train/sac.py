@@ -37,6 +37,29 @@ from vkbd.policy.actor import actor_state_from_sb3
 from vkbd.policy.io import save_policy
 
 
+class _SAC(SAC):
+    """SB3's SAC with two switches for continuing from trained networks (a new stage, --init-from):
+
+    - `warmup_with_policy`: fill the new replay buffer with the policy's own actions, not SB3's uniform
+      random warm-up actions, which would throw the arms about and fill the buffer with that;
+    - `freeze_actor`: critic warm-up — the critic first learns the new reward for the policy it already
+      has, before the actor follows its gradient (an actor chasing a critic still fitted to the old reward
+      degraded the stage-1 policy).
+    """
+
+    warmup_with_policy = False
+    freeze_actor = False
+
+    def _sample_action(self, learning_starts, action_noise=None, n_envs=1):
+        return super()._sample_action(0 if self.warmup_with_policy else learning_starts, action_noise, n_envs)
+
+    def _update_learning_rate(self, optimizers) -> None:
+        super()._update_learning_rate(optimizers)
+        if self.freeze_actor:
+            for group in self.actor.optimizer.param_groups:
+                group["lr"] = 0.0
+
+
 class TrainConfig(BaseModel):
     """One training run. Defaults are what the shipped policies used (see their metadata.json)."""
 
@@ -64,6 +87,7 @@ class TrainConfig(BaseModel):
     torch_threads: int = 1
     stop_stage1_at_floor: bool = True  # stage 1 "until convergence": stop once at the key radius and > 90 %
     init_from: str | None = None  # start from another run's checkpoint (e.g. a shared stage-1 run)
+    critic_warmup_steps: int = 20_000  # stage >= 2 on trained networks: actor frozen this many env steps
 
 
 # ---- checkpoint ---------------------------------------------------------------------------------
@@ -133,6 +157,10 @@ class StageCallback(BaseCallback):
         run = self.run
         cur = run.batch.curriculum
         step = run.stage_steps()
+        frozen = run.model.warmup_with_policy and step < run.cfg.critic_warmup_steps
+        if run.model.freeze_actor and not frozen:
+            run.log_event("critic warm-up over: the actor learns again")
+        run.model.freeze_actor = frozen
         if cur.update(step):
             run.log_event(f"tolerance -> {cur.tolerance * 1000:.1f} mm")
         if step - self.last_log >= run.cfg.log_every_steps:
@@ -224,6 +252,11 @@ class Run:
         self.state["curriculum"][str(self.stage)] = self.batch.curriculum.state_dict()
         save_checkpoint(self.out, self.model, self.state)
 
+    def continues_trained_networks(self, stage: int) -> bool:
+        """A stage after the first, or any stage started --init-from: the networks already know something."""
+        return stage != self.cfg.stages[0] or self.cfg.init_from is not None or \
+            self.state.get("init_from") is not None
+
     # -- the run
     def build_model(self, stage: int) -> None:
         cfg = self.cfg
@@ -236,7 +269,7 @@ class Run:
         self.batch = make_batch(self.layout, cfg.condition, cfg.n_envs, task, cfg.corpus, curriculum, seed=seed)
         env = TypingVecEnv(self.batch)
         if self.model is None:
-            self.model = SAC("MlpPolicy", env, learning_rate=cfg.learning_rate, buffer_size=cfg.buffer_size,
+            self.model = _SAC("MlpPolicy", env, learning_rate=cfg.learning_rate, buffer_size=cfg.buffer_size,
                              learning_starts=cfg.learning_starts, batch_size=cfg.batch_size, tau=cfg.tau,
                              gamma=cfg.gamma, train_freq=1, gradient_steps=cfg.gradient_steps,
                              ent_coef=f"auto_{cfg.ent_coef_init}", policy_kwargs=dict(net_arch=list(cfg.hidden)),
@@ -246,6 +279,7 @@ class Run:
             self.model.set_env(env)
             self.model.replay_buffer.reset()
             self.model._last_obs = None
+        self.model.warmup_with_policy = self.continues_trained_networks(stage)
 
     def execute(self) -> dict:
         cfg = self.cfg
