@@ -15,6 +15,7 @@ app = typer.Typer(
     help="Simulate virtual-keyboard typing with an RL-controlled biomechanical arm.",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # usage errors as plain click lines ("Error: ..."), not multi-line boxes
     add_completion=False,
 )
 
