@@ -161,7 +161,14 @@ class TypingBatch:
         return np.concatenate([q, qd * QVEL_SCALE, [self.curriculum.tolerance], tip, tgt, tgt - tip]).astype(np.float32)
 
     def observe_all(self) -> np.ndarray:
-        return np.stack([self.observe(i) for i in range(self.n)])
+        """All N observations at once (same values as `observe(i)`, a few times faster)."""
+        qa, da, site = self.index.joint_qpos, self.index.joint_dof, self.index.fingertip_site
+        q = np.stack([d.qpos for d in self.datas])[:, qa]
+        qd = np.stack([d.qvel for d in self.datas])[:, da]
+        tip = np.stack([d.site_xpos[site] for d in self.datas])
+        tgt = self.key_pos[[self.target(i) for i in range(self.n)]]
+        tol = np.full((self.n, 1), self.curriculum.tolerance)
+        return np.concatenate([q, qd * QVEL_SCALE, tol, tip, tgt, tgt - tip], axis=1).astype(np.float32)
 
     def seed(self, seed: int) -> None:
         """Start over: same seed, same episodes (and the same phrase serial numbers)."""
@@ -181,14 +188,15 @@ class TypingBatch:
         infos: list[dict] = [{} for _ in range(n)]
         hits: list[Hit] = []
         tol = self.curriculum.tolerance
+        # motor noise for the whole batch in one draw (rows of inactive envs are drawn and unused)
+        perturbed = task.noise.perturb(np.asarray(actions, dtype=float).reshape(n, -1), self.rng)
         for i in range(n):
             if active is not None and not active[i]:
                 continue
             s, d = self.state[i], self.datas[i]
             if s.finished:
                 continue
-            a = task.noise.perturb(np.asarray(actions[i], dtype=float), self.rng)
-            d.ctrl[:] = a
+            d.ctrl[:] = perturbed[i]
             target = self.target(i)
             hit: Hit | None = None
             for sub in range(self.substeps):
