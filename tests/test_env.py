@@ -219,3 +219,21 @@ def test_registered_with_gymnasium():
     obs, _ = env.reset(seed=0)
     assert obs.shape == (OBS_SIZE,)
     env.close()
+
+
+@pytest.mark.parametrize("stage", [1, 2])
+def test_timeout_is_terminal_in_stage_2_and_a_truncation_in_stage_1(stage):
+    lay = default_layout()
+    task = TaskConfig(stage=stage, episode_s=0.1, noise=MotorNoise(signal_sd=0.0, constant_sd=0.0))
+    b = make_batch(lay, "mid-air", 1, task)
+    b.curriculum.tolerance = 0.001  # stage 1: unreachable in 0.1 s
+    b.begin_phrase(0)
+    _place(b, 0, [0.0, 0.0, 0.25])  # far above the keys: no hit within 0.1 s
+    out = [b.step(np.zeros((1, 7))) for _ in range(5)]
+    r, term, trunc, infos, hits = out[-1]
+    assert not hits and infos[0]["episode_steps"] == 5
+    if stage == 2:
+        assert term[0] and not trunc[0] and r[0] == pytest.approx(task.reward_step + task.reward_wrong)
+        assert infos[0]["episode_success"] is False
+    else:
+        assert trunc[0] and not term[0]
