@@ -297,8 +297,8 @@ class Run:
                 # The stages done there are part of this policy's history (metadata: steps per stage).
                 for s, done in init_state.get("stage_done", {}).items():
                     if int(s) not in cfg.stages:
-                        self.state["stage_done"][s] = dict(done, run=cfg.init_from,
-                                                           condition=init_state["config"]["condition"])
+                        self.state["stage_done"][s] = dict(done, run=done.get("run", cfg.init_from),
+                                                           condition=done.get("condition", init_state["config"]["condition"]))
                 self.state["wall_s_init_from"] = init_state.get("wall_s", 0.0)
             if not self.resume:  # a fresh stage starts counting here; a resumed one kept its start
                 self.state["stage_start"] = int(self.model.num_timesteps)
