@@ -75,6 +75,10 @@ def test_lift_off_rule():
     assert np.linalg.norm(hit.xy - np.array(g.center)) < 0.006
     _place(b, 0, [h.x, h.y, 0.002])  # slid over to 'h' without leaving the plane: no second hit
     assert b.register_contacts(0, 0.2) is None
+    _place(b, 0, [h.x, h.y, 0.008])  # barely clear of the key (3 mm): not lifted off yet
+    assert b.register_contacts(0, 0.25) is None and not b.state[0].armed
+    _place(b, 0, [h.x, h.y, 0.002])
+    assert b.register_contacts(0, 0.27) is None  # so touching again is no new hit
     _place(b, 0, [h.x, h.y, 0.03])  # lift off...
     assert b.register_contacts(0, 0.3) is None and b.state[0].armed
     _place(b, 0, [h.x, h.y, 0.002])  # ...and press again: counts

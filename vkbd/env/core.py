@@ -20,11 +20,16 @@ from vkbd.env.noise import MotorNoise
 from vkbd.layout.schema import Layout
 from vkbd.model import constants as C
 from vkbd.model.arm import ArmConfig
-from vkbd.model.compile import Condition, SceneIndex, compile_model
+from vkbd.model.compile import KEY_THICKNESS_M, Condition, SceneIndex, compile_model
 from vkbd.model.ik import READY_SEED_DEG, solve_fingertip
 
 OBS_SIZE = 24
 QVEL_SCALE = 0.1  # joint velocities (rad/s) are multiplied by this in the observation
+# Lift-off rule: after a hit, the arm must touch nothing AND the fingertip sphere must be this far clear of
+# the keys (above them, or below them in mid-air) before another hit can register. Without the margin a
+# fingertip resting on a key chatters (contact lost and found within 2 ms) and every chatter was a "hit":
+# the agent learned to buzz on keys (160 ms "IKIs"), and in the surface condition training collapsed.
+LIFT_OFF_M = 0.005
 
 
 class TaskConfig(BaseModel):
@@ -125,8 +130,14 @@ class TypingBatch:
             dist = np.linalg.norm(self.key_centers[key] - self.key_centers[target])
             return Hit(i, key, target, xy, t_s, bool(dist <= self.curriculum.tolerance + 1e-9))
         if not s.armed and not touching:
-            s.armed = True
+            s.armed = self.clear_of_keyboard(self.datas[i])
         return None
+
+    def clear_of_keyboard(self, d: mujoco.MjData) -> bool:
+        """Is the fingertip sphere at least LIFT_OFF_M above the key tops (or below the keys)?"""
+        h = float((d.site_xpos[self.index.fingertip_site] - self.origin) @ self.R[:, 2])
+        r = C.FINGERTIP_RADIUS_M + LIFT_OFF_M
+        return h > r or h < -(KEY_THICKNESS_M + r)
 
     def reset_arm(self, i: int) -> None:
         d = self.datas[i]
@@ -135,7 +146,7 @@ class TypingBatch:
         q = self.q_ready + np.radians(self.task.reset_noise_deg) * self.rng.standard_normal(C.N_JOINTS)
         d.qpos[self.index.joint_qpos] = np.clip(q, lo, hi)
         mujoco.mj_forward(self.model, d)
-        self.state[i].armed = not self.scan_contacts(d)[0]
+        self.state[i].armed = not self.scan_contacts(d)[0] and self.clear_of_keyboard(d)
 
     # ---- task -------------------------------------------------------------------------------
     def target(self, i: int) -> int:
@@ -202,7 +213,8 @@ class TypingBatch:
             for sub in range(self.substeps):
                 mujoco.mj_step(self.model, d)
                 if d.ncon == 0:  # fast path of register_contacts: nothing touches anything
-                    s.armed = True
+                    if not s.armed:
+                        s.armed = self.clear_of_keyboard(d)
                     continue
                 h = self.register_contacts(i, (s.steps * self.substeps + sub + 1) * self.model.opt.timestep)
                 if h is not None and hit is None:
