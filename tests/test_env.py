@@ -241,3 +241,21 @@ def test_timeout_is_terminal_in_stage_2_and_a_truncation_in_stage_1(stage):
         assert infos[0]["episode_success"] is False
     else:
         assert trunc[0] and not term[0]
+
+
+def test_no_hit_on_the_way_back_up_through_a_mid_air_keyboard():
+    lay = default_layout()
+    b = make_batch(lay, "mid-air", 1, QUIET)
+    b.begin_phrase(0)
+    g = lay.key("g")
+    _place(b, 0, [g.x, g.y, 0.03])
+    b.register_contacts(0, 0.0)
+    _place(b, 0, [g.x, g.y, 0.002])
+    assert b.register_contacts(0, 0.1) is not None  # pressed from the front
+    _place(b, 0, [g.x, g.y, -0.03])  # through and below the keyboard: not re-armed
+    assert b.register_contacts(0, 0.2) is None and not b.state[0].armed
+    _place(b, 0, [g.x, g.y, -0.004])  # coming back up through the key: no hit
+    assert b.register_contacts(0, 0.3) is None
+    _place(b, 0, [g.x, g.y, 0.03])
+    b.register_contacts(0, 0.4)
+    assert b.state[0].armed

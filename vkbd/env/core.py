@@ -20,13 +20,13 @@ from vkbd.env.noise import MotorNoise
 from vkbd.layout.schema import Layout
 from vkbd.model import constants as C
 from vkbd.model.arm import ArmConfig
-from vkbd.model.compile import KEY_THICKNESS_M, Condition, SceneIndex, compile_model
+from vkbd.model.compile import Condition, SceneIndex, compile_model
 from vkbd.model.ik import READY_SEED_DEG, solve_fingertip
 
 OBS_SIZE = 24
 QVEL_SCALE = 0.1  # joint velocities (rad/s) are multiplied by this in the observation
-# Lift-off rule: after a hit, the arm must touch nothing AND the fingertip sphere must be this far clear of
-# the keys (above them, or below them in mid-air) before another hit can register. Without the margin a
+# Lift-off rule: after a hit, the arm must touch nothing AND the fingertip sphere must be this far above the
+# keys before another hit can register. Without the margin a
 # fingertip resting on a key chatters (contact lost and found within 2 ms) and every chatter was a "hit":
 # the agent learned to buzz on keys (160 ms "IKIs"), and in the surface condition training collapsed.
 LIFT_OFF_M = 0.005
@@ -134,10 +134,14 @@ class TypingBatch:
         return None
 
     def clear_of_keyboard(self, d: mujoco.MjData) -> bool:
-        """Is the fingertip sphere at least LIFT_OFF_M above the key tops (or below the keys)?"""
+        """Is the fingertip sphere at least LIFT_OFF_M above the key tops, on the user's side?
+
+        Only from there does a new press count: a mid-air fingertip that went through the keyboard must
+        come back up through it (no hit) before it can type again, as with a real virtual keyboard, which
+        registers keys pressed from the front. (Counting exits below, agents typed on the way up and down.)
+        """
         h = float((d.site_xpos[self.index.fingertip_site] - self.origin) @ self.R[:, 2])
-        r = C.FINGERTIP_RADIUS_M + LIFT_OFF_M
-        return h > r or h < -(KEY_THICKNESS_M + r)
+        return h > C.FINGERTIP_RADIUS_M + LIFT_OFF_M
 
     def reset_arm(self, i: int) -> None:
         d = self.datas[i]
