@@ -120,18 +120,26 @@ class TypingBatch:
         return True, int(keys[j]), d.contact.pos[j].copy()
 
     def register_contacts(self, i: int, t_s: float) -> Hit | None:
-        """Lift-off rule: a key contact is a hit only if the arm had left the keyboard since the last hit."""
-        s = self.state[i]
-        touching, key, point = self.scan_contacts(self.datas[i])
-        if s.armed and key >= 0:
-            s.armed = False
-            target = self.target(i)
-            xy = ((point - self.origin) @ self.R)[:2]
-            dist = np.linalg.norm(self.key_centers[key] - self.key_centers[target])
-            return Hit(i, key, target, xy, t_s, bool(dist <= self.curriculum.tolerance + 1e-9))
-        if not s.armed and not touching:
-            s.armed = self.clear_of_keyboard(self.datas[i])
-        return None
+        """Lift-off rule: a key contact is a hit only if the arm had left the keyboard since the last hit.
+
+        Arm geoms collide with keyboard geoms only, so `ncon == 0` means the arm touches nothing; the
+        contact list is read only when a hit can register.
+        """
+        s, d = self.state[i], self.datas[i]
+        if not s.armed:
+            if d.ncon == 0:
+                s.armed = self.clear_of_keyboard(d)
+            return None
+        if d.ncon == 0:
+            return None
+        _, key, point = self.scan_contacts(d)
+        if key < 0:
+            return None  # touching only the surface slab
+        s.armed = False
+        target = self.target(i)
+        xy = ((point - self.origin) @ self.R)[:2]
+        dist = np.linalg.norm(self.key_centers[key] - self.key_centers[target])
+        return Hit(i, key, target, xy, t_s, bool(dist <= self.curriculum.tolerance + 1e-9))
 
     def clear_of_keyboard(self, d: mujoco.MjData) -> bool:
         """Is the fingertip sphere at least LIFT_OFF_M above the key tops, on the user's side?
@@ -216,9 +224,7 @@ class TypingBatch:
             hit: Hit | None = None
             for sub in range(self.substeps):
                 mujoco.mj_step(self.model, d)
-                if d.ncon == 0:  # fast path of register_contacts: nothing touches anything
-                    if not s.armed:
-                        s.armed = self.clear_of_keyboard(d)
+                if d.ncon == 0 and s.armed:  # fast path: nothing touches anything, nothing to re-arm
                     continue
                 h = self.register_contacts(i, (s.steps * self.substeps + sub + 1) * self.model.opt.timestep)
                 if h is not None and hit is None:
