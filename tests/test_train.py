@@ -14,7 +14,7 @@ from vkbd.train.sac import Run, TrainConfig
 def small_config(tmp_path, **kw):
     return TrainConfig(out=str(tmp_path / "run"), steps={1: 1600, 2: 800}, n_envs=4, gradient_steps=1,
                        learning_starts=400, buffer_size=4000, batch_size=64, log_every_steps=400,
-                       checkpoint_every_s=1e9, **kw)
+                       checkpoint_every_s=1e9, snapshot_window=5, **kw)
 
 
 def test_train_interrupt_checkpoint_and_resume(tmp_path, monkeypatch):
@@ -59,6 +59,8 @@ def test_train_interrupt_checkpoint_and_resume(tmp_path, monkeypatch):
     cfg2 = cfg2.model_copy(update={"out": str(tmp_path / "run2")})
     st = Run(cfg2, resume=False).execute()
     assert st["stage_done"]["2"]["steps"] == 800 and st["init_from"] == str(tmp_path / "run")
+    best = load_policy(tmp_path / "run2" / "best-policy", "surface").metadata  # best-so-far snapshot
+    assert best["stages"]["2"]["snapshot"] is True and best["stages"]["2"]["steps"] <= 800
     meta2 = load_policy(tmp_path / "run2" / "policy", "surface").metadata
     assert meta2["init_from"] == str(tmp_path / "run")
     assert meta2["stages"]["1"]["steps"] == 1600 and meta2["stages"]["1"]["condition"] == "mid-air"

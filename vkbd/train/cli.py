@@ -11,6 +11,10 @@ import typer
 from vkbd.errors import VkbdError
 
 
+def _better(best: dict, final: dict) -> bool:
+    return (-round(best["tolerance_m"], 6), best["success_rate"]) > (-round(final["tolerance_m"], 6), final["success_rate"])
+
+
 def train_command(
     condition: str = typer.Option("mid-air", "--condition", help="mid-air | surface"),
     stage: str = typer.Option("all", "--stage", help="1 | 2 | all"),
@@ -25,6 +29,7 @@ def train_command(
     init_from: Optional[Path] = typer.Option(None, "--init-from", help="start from another run's checkpoint (e.g. a stage-1 run)"),
     checkpoint_every: float = typer.Option(300.0, "--checkpoint-every", help="seconds between checkpoints"),
     threads: int = typer.Option(1, "--threads", help="torch threads"),
+    learning_rate: float = typer.Option(3e-4, "--learning-rate", help="Adam learning rate (actor, critics, entropy)"),
     export: Optional[Path] = typer.Option(None, "--export", help="also copy the final policy here (e.g. policies/mid-air)"),
 ) -> None:
     """Train a typing policy; the actor-only policy lands in OUT/policy (actor.safetensors + metadata.json)."""
@@ -53,7 +58,14 @@ def train_command(
         layout=str(layout or default_layout_path()), corpus=str(corpus) if corpus else None,
         out=str(out or Path("runs") / condition), seed=seed, n_envs=n_envs, gradient_steps=gradient_steps,
         init_from=str(init_from) if init_from else None, checkpoint_every_s=checkpoint_every, torch_threads=threads,
+        learning_rate=learning_rate,
     )
+    import signal
+
+    def _terminate(signum, frame):  # `kill PID` saves a checkpoint too (background jobs ignore SIGINT)
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, _terminate)
     with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   TextColumn("{task.fields[info]}")) as progress:
         try:
@@ -64,6 +76,9 @@ def train_command(
                        f"--condition {condition} --stage {stage}", err=True)
             raise typer.Exit(130)
     policy_dir = Path(cfg.out) / "policy"
+    best = Path(cfg.out) / "best-policy"
+    if best.is_dir() and state.get("best") and _better(state["best"], state["stage_done"][str(stages[-1])]):
+        policy_dir = best  # SAC can degrade late in a stage: ship the best snapshot, not the last weights
     if export is not None:
         export.mkdir(parents=True, exist_ok=True)
         for f in policy_dir.iterdir():

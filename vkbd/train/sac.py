@@ -88,6 +88,8 @@ class TrainConfig(BaseModel):
     stop_stage1_at_floor: bool = True  # stage 1 "until convergence": stop once at the key radius and > 90 %
     init_from: str | None = None  # start from another run's checkpoint (e.g. a shared stage-1 run)
     critic_warmup_steps: int = 20_000  # stage >= 2 on trained networks: actor frozen this many env steps
+    inherit_curriculum: bool = True  # --init-from a run that trained this stage: continue its tolerance
+    snapshot_window: int = 200  # episodes behind a best-policy snapshot's success rate
 
 
 # ---- checkpoint ---------------------------------------------------------------------------------
@@ -166,6 +168,7 @@ class StageCallback(BaseCallback):
         if step - self.last_log >= run.cfg.log_every_steps:
             self.last_log = step
             run.log_row()
+            run.maybe_snapshot()
         run.progress_update()
         if time.monotonic() - self.last_ckpt >= run.cfg.checkpoint_every_s:
             self.last_ckpt = time.monotonic()
@@ -247,6 +250,22 @@ class Run:
         self.progress.update(self.task_id, completed=self.stage_steps(),
                              info=f"{rate:5.0f} steps/s  tol {cur.tolerance * 1000:6.1f} mm  success {cur.success_rate:5.1%}")
 
+    def maybe_snapshot(self) -> None:
+        """Keep the best policy of the last stage seen so far (smallest tolerance, then highest success over
+        the last `snapshot_window` episodes), so a late collapse of SAC cannot take the result with it."""
+        if self.stage != self.cfg.stages[-1]:
+            return
+        cur = self.batch.curriculum
+        if len(cur.outcomes) < min(self.cfg.snapshot_window, cur.config.window):
+            return
+        score = (-round(cur.tolerance, 6), round(cur.success_rate, 4))
+        best = self.state.get("best")
+        if best is None or score > tuple(best["score"]):
+            self.state["best"] = {"score": list(score), "step": self.stage_steps(), "tolerance_m": cur.tolerance,
+                                  "success_rate": cur.success_rate}
+            self.export(self.out / "best-policy", snapshot=self.state["best"])
+            self.log_event(f"best policy so far: tolerance {cur.tolerance * 1000:.1f} mm, success {cur.success_rate:.1%}")
+
     def checkpoint(self) -> None:
         self.state["wall_s"] = self.wall_s()
         self.state["curriculum"][str(self.stage)] = self.batch.curriculum.state_dict()
@@ -300,6 +319,11 @@ class Run:
                         self.state["stage_done"][s] = dict(done, run=done.get("run", cfg.init_from),
                                                            condition=done.get("condition", init_state["config"]["condition"]))
                 self.state["wall_s_init_from"] = init_state.get("wall_s", 0.0)
+                inherited = init_state.get("curriculum", {}).get(str(self.stage))
+                if cfg.inherit_curriculum and inherited:
+                    cur = self.batch.curriculum
+                    cur.tolerance, cur.last_change = float(inherited["tolerance"]), 0
+                    self.state["inherited_tolerance_m"] = cur.tolerance
             if not self.resume:  # a fresh stage starts counting here; a resumed one kept its start
                 self.state["stage_start"] = int(self.model.num_timesteps)
             self.stage_t0 = time.monotonic()
@@ -337,7 +361,7 @@ class Run:
         self.export()
         return self.state
 
-    def export(self) -> Path:
+    def export(self, directory: Path | None = None, snapshot: dict | None = None) -> Path:
         """Actor-only policy + metadata into DIR/policy (what `policies/<condition>/` ships)."""
         import mujoco
         import stable_baselines3
@@ -359,7 +383,15 @@ class Run:
             "versions": {"vkbd": __version__, "mujoco": mujoco.__version__,
                          "stable-baselines3": stable_baselines3.__version__, "torch": torch.__version__},
         }
-        return save_policy(self.out / "policy", actor_state_from_sb3(self.model.actor), meta)
+        stages = {k: dict(v) for k, v in self.state["stage_done"].items()}
+        if snapshot is not None:  # a mid-stage snapshot: its own step, tolerance and success
+            stages[str(self.stage)] = {"steps": snapshot["step"], "tolerance_m": snapshot["tolerance_m"],
+                                       "success_rate": snapshot["success_rate"], "snapshot": True}
+        meta["stages"] = stages
+        meta["learning_rate"], meta["gamma"] = cfg.learning_rate, cfg.gamma
+        if self.state.get("inherited_tolerance_m") is not None:
+            meta["inherited_tolerance_m"] = self.state["inherited_tolerance_m"]
+        return save_policy(directory or self.out / "policy", actor_state_from_sb3(self.model.actor), meta)
 
 
 def train(cfg: TrainConfig, resume: bool = False, progress=None) -> dict:
