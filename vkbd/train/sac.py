@@ -319,6 +319,7 @@ class Run:
                         self.state["stage_done"][s] = dict(done, run=done.get("run", cfg.init_from),
                                                            condition=done.get("condition", init_state["config"]["condition"]))
                 self.state["wall_s_init_from"] = init_state.get("wall_s", 0.0)
+                self.state["init_from_steps"] = init_state.get("num_timesteps", 0)
                 inherited = init_state.get("curriculum", {}).get(str(self.stage))
                 if cfg.inherit_curriculum and inherited:
                     cur = self.batch.curriculum
@@ -389,6 +390,8 @@ class Run:
                                        "success_rate": snapshot["success_rate"], "snapshot": True}
         meta["stages"] = stages
         meta["learning_rate"], meta["gamma"] = cfg.learning_rate, cfg.gamma
+        if self.state.get("init_from_steps"):
+            meta["init_from_steps"] = self.state["init_from_steps"]  # env steps of the run it started from
         if self.state.get("inherited_tolerance_m") is not None:
             meta["inherited_tolerance_m"] = self.state["inherited_tolerance_m"]
         return save_policy(directory or self.out / "policy", actor_state_from_sb3(self.model.actor), meta)
