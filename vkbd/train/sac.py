@@ -205,9 +205,22 @@ class Run:
         if resume:
             self.state.update(json.loads((ckpt / "state.json").read_text()))
             self.wall0 = self.state["wall_s"]
+            self._reopen_last_stage()
         self.stage = cfg.stages[self.state["stage_index"]] if self.state["stage_index"] < len(cfg.stages) else None
         self.model: SAC | None = None
         self.batch = None
+
+    def _reopen_last_stage(self) -> None:
+        """`--resume --steps N` on a finished run: continue its last stage up to N steps."""
+        st, cfg = self.state, self.cfg
+        if st["stage_index"] < len(cfg.stages):
+            return
+        last = str(cfg.stages[-1])
+        done = st["stage_done"].get(last)
+        if done and not done.get("run") and cfg.steps[int(last)] > done["steps"]:
+            st["stage_index"] = len(cfg.stages) - 1
+            st["stage_start"] = st["num_timesteps"] - done["steps"]
+            del st["stage_done"][last]
 
     # -- helpers
     def stage_steps(self) -> int:
