@@ -25,6 +25,7 @@ from vkbd.decode.lexicon import Lexicon
 from vkbd.errors import VkbdError
 from vkbd.lm.build import LMBundle
 from vkbd.lm.ngram import BOS, EOS
+from vkbd.metrics import levenshtein
 
 LOG_2PI = math.log(2.0 * math.pi)
 SENTENCE_END = (".", "?", "!")
@@ -222,18 +223,6 @@ def search_word_reference(lex: Lexicon, E: np.ndarray, params: DecoderParams, cf
                 final[m] = v
     best = sorted(((s, n) for n, s in final.items() if math.isfinite(s)), reverse=True)[:cfg.nbest]
     return (np.array([lex.word_of[n] for _, n in best], np.int32), np.array([s for s, _ in best]))
-
-
-def levenshtein(a: str, b: str) -> int:
-    if len(a) < len(b):
-        a, b = b, a
-    prev = list(range(len(b) + 1))
-    for i, ca in enumerate(a, 1):
-        cur = [i]
-        for j, cb in enumerate(b, 1):
-            cur.append(min(prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (ca != cb)))
-        prev = cur
-    return prev[-1]
 
 
 def cer(stimulus: str, text: str) -> float:

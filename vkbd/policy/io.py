@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 from pathlib import Path
@@ -11,19 +10,11 @@ import torch
 from safetensors.torch import load_file, save_file
 
 from vkbd.errors import VkbdError
-from vkbd.paths import atomic_path, atomic_write
+from vkbd.paths import atomic_path, atomic_write, sha256_of
 from vkbd.policy.actor import Actor
 
 WEIGHTS = "actor.safetensors"
 METADATA = "metadata.json"
-
-
-def sha256_of(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def save_policy(directory: str | Path, actor_state: dict[str, torch.Tensor], metadata: dict) -> Path:

@@ -8,7 +8,6 @@ Parquet via pyarrow; every cell is read as text first and converted explicitly.
 from __future__ import annotations
 
 import difflib
-import hashlib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,6 +17,7 @@ import pandas as pd
 
 from vkbd.errors import VkbdError
 from vkbd.metrics import cer, mean_iki_ms, wpm
+from vkbd.paths import sha256_of
 
 TOUCH_REQUIRED = ["participant", "phrase_id", "stimulus", "touch_index", "t_ms", "key"]
 TOUCH_OPTIONAL = ["dataset", "condition", "repeat", "x_m", "y_m", "intended", "hand"]
@@ -55,14 +55,6 @@ class Dataset:
 
     def conditions(self) -> list[str]:
         return sorted(self.phrases["condition"].unique().tolist())
-
-
-def sha256_of(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def parse_map(items: list[str] | None) -> dict[str, str]:
