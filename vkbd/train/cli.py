@@ -30,6 +30,7 @@ def train_command(
     checkpoint_every: float = typer.Option(300.0, "--checkpoint-every", help="seconds between checkpoints"),
     threads: int = typer.Option(1, "--threads", help="torch threads"),
     learning_rate: float = typer.Option(3e-4, "--learning-rate", help="Adam learning rate (actor, critics, entropy)"),
+    gamma: float = typer.Option(0.99, "--gamma", help="discount factor"),
     export: Optional[Path] = typer.Option(None, "--export", help="also copy the final policy here (e.g. policies/mid-air)"),
 ) -> None:
     """Train a typing policy; the actor-only policy lands in OUT/policy (actor.safetensors + metadata.json)."""
@@ -58,7 +59,7 @@ def train_command(
         layout=str(layout or default_layout_path()), corpus=str(corpus) if corpus else None,
         out=str(out or Path("runs") / condition), seed=seed, n_envs=n_envs, gradient_steps=gradient_steps,
         init_from=str(init_from) if init_from else None, checkpoint_every_s=checkpoint_every, torch_threads=threads,
-        learning_rate=learning_rate,
+        learning_rate=learning_rate, gamma=gamma,
     )
     import signal
 
