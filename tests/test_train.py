@@ -48,6 +48,10 @@ def test_train_interrupt_checkpoint_and_resume(tmp_path, monkeypatch):
     assert run.model.num_timesteps == 2400
     log = (tmp_path / "run" / "log.csv").read_text().splitlines()
     assert log[0].startswith("wall_s,step,stage") and len(log) > 3
+    # --resume --steps N on a finished run continues its last stage up to N steps
+    longer = cfg.model_copy(update={"steps": {1: 1600, 2: 1200}})
+    state = Run(longer, resume=True).execute()
+    assert state["stage_done"]["2"]["steps"] == 1200 and state["stage_done"]["1"]["steps"] == 1600
     pol = load_policy(tmp_path / "run" / "policy", "mid-air")
     meta = pol.metadata
     assert meta["condition"] == "mid-air" and meta["stages"]["1"]["steps"] == 1600
