@@ -5,6 +5,8 @@ from pathlib import Path
 
 import pytest
 
+import vkbd  # noqa: F401  (before any test module imports mujoco: picks the headless EGL backend)
+
 ROOT = Path(__file__).resolve().parents[1]
 SHARED = ROOT.parent / "shared"
 LAYOUTS = sorted((ROOT / "layouts").glob("*.json"))

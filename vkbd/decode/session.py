@@ -7,7 +7,6 @@ keeps its loaded session in `_SESSIONS`, so the models and traces load once per 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import pandas as pd

@@ -8,8 +8,7 @@ thorax frame (origin at the manubrium, x forward, y left, z up).
 from __future__ import annotations
 
 import math
-from functools import cached_property
-from typing import Annotated, Literal
+from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
@@ -193,11 +192,6 @@ class Layout(BaseModel):
         """Thorax-frame points (..., 3) -> keyboard frame (..., 3)."""
         p = np.asarray(xyz, dtype=float) - np.asarray(self.pose.position_m)
         return p @ self.rotation()
-
-    def nearest_key(self, xy) -> np.ndarray:
-        """Index of the key whose centre is nearest to each point (..., 2)."""
-        p = np.asarray(xy, dtype=float)[..., None, :2]
-        return np.argmin(((p - self.centers()) ** 2).sum(-1), axis=-1)
 
     def key_at(self, xy) -> np.ndarray:
         """Index of the key each point (..., 2) lies on, else the key whose outline is nearest.

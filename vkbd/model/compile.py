@@ -8,7 +8,6 @@ Conditions differ only in the keyboard's contact:
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Literal
 

@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
-import os
 import shutil
 import time
 from pathlib import Path
@@ -32,7 +30,7 @@ from vkbd.env.noise import MotorNoise
 from vkbd.env.typing_env import TypingVecEnv, make_batch, make_curriculum
 from vkbd.errors import VkbdError
 from vkbd.layout import load_layout
-from vkbd.paths import atomic_path, atomic_write, default_layout_path
+from vkbd.paths import default_layout_path
 from vkbd.policy.actor import actor_state_from_sb3
 from vkbd.policy.io import save_policy
 
