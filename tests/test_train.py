@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from conftest import assert_user_error, run_cli
+from vkbd.env.noise import MotorNoise
 from vkbd.policy.io import load_policy
 from vkbd.train import sac
 from vkbd.train.sac import Run, TrainConfig
@@ -57,7 +58,8 @@ def test_train_interrupt_checkpoint_and_resume(tmp_path, monkeypatch):
     assert meta["condition"] == "mid-air" and meta["stages"]["1"]["steps"] == 1600
     for k in ("vkbd", "mujoco", "stable-baselines3", "torch"):
         assert k in meta["versions"]
-    assert meta["noise"] == {"signal_sd": 0.1, "constant_sd": 0.02} and len(meta["sha256"]) == 64
+    assert meta["noise"] == MotorNoise().model_dump() and len(meta["sha256"]) == 64
+    assert meta["ent_coef"] > 0
     # a stage-2 run started from the stage-1 checkpoint of another run
     cfg2 = small_config(tmp_path, stages=[2], init_from=str(tmp_path / "run"), condition="surface")
     cfg2 = cfg2.model_copy(update={"out": str(tmp_path / "run2")})
@@ -68,6 +70,21 @@ def test_train_interrupt_checkpoint_and_resume(tmp_path, monkeypatch):
     meta2 = load_policy(tmp_path / "run2" / "policy", "surface").metadata
     assert meta2["init_from"] == str(tmp_path / "run")
     assert meta2["stages"]["1"]["steps"] == 1600 and meta2["stages"]["1"]["condition"] == "mid-air"
+    # fine-tuning an exported policy (no checkpoint): its actor, fresh critics, other noise; an actor frozen
+    # for the whole (critic warm-up) run comes out unchanged, so the weights really were loaded
+    cfg3 = small_config(tmp_path, stages=[2], init_from=str(tmp_path / "run2" / "policy"), condition="mid-air",
+                        noise=MotorNoise(signal_sd=0.5, constant_sd=0.1), critic_warmup_steps=10_000)
+    cfg3 = cfg3.model_copy(update={"out": str(tmp_path / "run3")})
+    st3 = Run(cfg3, resume=False).execute()
+    assert st3["init_from_policy"]["condition"] == "surface"
+    pol3 = load_policy(tmp_path / "run3" / "policy", "mid-air")
+    pol2 = load_policy(tmp_path / "run2" / "policy", "surface")
+    for k, v in pol2.actor.state_dict().items():
+        assert (pol3.actor.state_dict()[k] == v).all(), k
+    m3 = pol3.metadata
+    assert m3["noise"] == {"signal_sd": 0.5, "constant_sd": 0.1} and m3["stages"]["1"]["steps"] == 1600
+    assert m3["init_from_steps"] == 800 + meta2["init_from_steps"] and m3["init_from_policy"]["ent_coef"] == meta2["ent_coef"]
+    assert m3["inherited_tolerance_m"] == meta2["stages"]["2"]["tolerance_m"]
 
 
 def test_train_cli_errors(tmp_path):
@@ -75,4 +92,7 @@ def test_train_cli_errors(tmp_path):
     assert_user_error(run_cli("train", "--condition", "water"), "water")
     assert_user_error(run_cli("train", "--resume", "--out", tmp_path / "none"), "no checkpoint")
     assert_user_error(run_cli("train", "--stage", "2", "--out", tmp_path / "x"), "--init-from")
+    assert_user_error(run_cli("train", "--stage", "2", "--init-from", tmp_path, "--out", tmp_path / "x"),
+                      "neither a training checkpoint nor a policy")
+    assert_user_error(run_cli("train", "--noise-signal", "-1", "--out", tmp_path / "x"), "--noise-signal")
     assert_user_error(run_cli("train", "--corpus", tmp_path / "nope.txt", "--out", tmp_path / "y"), "nope.txt")

@@ -29,8 +29,12 @@ def train_command(
     init_from: Optional[Path] = typer.Option(None, "--init-from", help="start from another run's checkpoint (e.g. a stage-1 run)"),
     checkpoint_every: float = typer.Option(300.0, "--checkpoint-every", help="seconds between checkpoints"),
     threads: int = typer.Option(1, "--threads", help="torch threads"),
-    learning_rate: float = typer.Option(3e-4, "--learning-rate", help="Adam learning rate (actor, critics, entropy)"),
-    gamma: float = typer.Option(0.99, "--gamma", help="discount factor"),
+    learning_rate: Optional[float] = typer.Option(None, "--learning-rate", help="Adam learning rate (actor, critics, entropy); default 3e-4"),
+    gamma: Optional[float] = typer.Option(None, "--gamma", help="discount factor; default 0.99"),
+    noise_signal: Optional[float] = typer.Option(None, "--noise-signal", help="sd of the signal-dependent motor noise (eq. 1); default: MotorNoise's"),
+    noise_constant: Optional[float] = typer.Option(None, "--noise-constant", help="sd of the constant motor noise (eq. 1); default: MotorNoise's"),
+    ent_coef: Optional[float] = typer.Option(None, "--ent-coef", help="initial entropy coefficient (auto-tuned from there); default 0.1, or what an --init-from policy ended with"),
+    critic_warmup: Optional[int] = typer.Option(None, "--critic-warmup", help="env steps the actor stays frozen while the critics learn (stage 2 / --init-from); default 20000"),
     export: Optional[Path] = typer.Option(None, "--export", help="also copy the final policy here (e.g. policies/mid-air)"),
 ) -> None:
     """Train a typing policy; the actor-only policy lands in OUT/policy (actor.safetensors + metadata.json)."""
@@ -50,16 +54,39 @@ def train_command(
         raise VkbdError("--stage 2 needs --init-from DIR (a stage-1 run) or --resume")
     if corpus is not None and not corpus.is_file():
         raise VkbdError(f"--corpus: {corpus}: file not found")
-    if init_from is not None and not (init_from / "checkpoint" / "nets.pt").is_file():
-        raise VkbdError(f"--init-from: {init_from} holds no checkpoint")
-    defaults = TrainConfig().steps
+    if init_from is not None and not (init_from / "checkpoint" / "nets.pt").is_file() \
+            and not (init_from / "metadata.json").is_file():
+        raise VkbdError(f"--init-from: {init_from} holds neither a training checkpoint nor a policy")
+    for name, value in (("--noise-signal", noise_signal), ("--noise-constant", noise_constant),
+                        ("--learning-rate", learning_rate), ("--ent-coef", ent_coef)):
+        if value is not None and value < 0 or (name in ("--learning-rate", "--ent-coef") and value == 0):
+            raise VkbdError(f"{name} must be positive, got {value}")
+    base = TrainConfig()
+    saved = {}
+    ckpt_state = (out or Path("runs") / condition) / "checkpoint" / "state.json"
+    if resume and ckpt_state.is_file():  # --resume keeps the run's own settings unless a flag overrides them
+        import json
+
+        saved = json.loads(ckpt_state.read_text()).get("config", {})
+    noise = dict(saved.get("noise", base.noise.model_dump()))
+    if noise_signal is not None:
+        noise["signal_sd"] = noise_signal
+    if noise_constant is not None:
+        noise["constant_sd"] = noise_constant
+
+    def pick(value, key):
+        return value if value is not None else saved.get(key, getattr(base, key))
+
+    defaults = base.steps
     cfg = TrainConfig(
         condition=condition, stages=stages,
         steps={s: (steps if steps is not None else defaults[s]) for s in (1, 2)},
         layout=str(layout or default_layout_path()), corpus=str(corpus) if corpus else None,
         out=str(out or Path("runs") / condition), seed=seed, n_envs=n_envs, gradient_steps=gradient_steps,
         init_from=str(init_from) if init_from else None, checkpoint_every_s=checkpoint_every, torch_threads=threads,
-        learning_rate=learning_rate, gamma=gamma,
+        learning_rate=pick(learning_rate, "learning_rate"), gamma=pick(gamma, "gamma"), noise=noise,
+        ent_coef_init=pick(ent_coef, "ent_coef_init"), critic_warmup_steps=pick(critic_warmup, "critic_warmup_steps"),
+        ent_coef_from_init=ent_coef is None,
     )
     import signal
 

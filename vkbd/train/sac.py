@@ -78,6 +78,7 @@ class TrainConfig(BaseModel):
     buffer_size: int = 300_000
     learning_starts: int = 5_000
     ent_coef_init: float = 0.1  # SB3's default of 1.0 pays so much entropy per step that the agent avoids ending episodes
+    ent_coef_from_init: bool = True  # --init-from a policy that recorded its entropy coefficient: start from that
     hidden: tuple[int, int] = (256, 256)
     noise: MotorNoise = MotorNoise()
     checkpoint_every_s: float = Field(300.0, gt=0)
@@ -321,6 +322,8 @@ class Run:
             self.build_model(self.stage)
             if first_build and self.resume:
                 load_checkpoint(_ckpt_dir(self.out), self.model)
+            elif first_build and cfg.init_from and not (Path(cfg.init_from) / "checkpoint" / "nets.pt").is_file():
+                self.init_from_policy(Path(cfg.init_from))
             elif first_build and cfg.init_from:
                 init_state = load_checkpoint(Path(cfg.init_from) / "checkpoint", self.model, with_buffer=False)
                 self.state["init_from"] = cfg.init_from
@@ -328,7 +331,8 @@ class Run:
                 for s, done in init_state.get("stage_done", {}).items():
                     if int(s) not in cfg.stages:
                         self.state["stage_done"][s] = dict(done, run=done.get("run", cfg.init_from),
-                                                           condition=done.get("condition", init_state["config"]["condition"]))
+                                                           condition=done.get("condition", init_state["config"]["condition"]),
+                                                           noise=done.get("noise", init_state["config"].get("noise")))
                 self.state["wall_s_init_from"] = init_state.get("wall_s", 0.0)
                 self.state["init_from_steps"] = init_state.get("num_timesteps", 0)
                 inherited = init_state.get("curriculum", {}).get(str(self.stage))
@@ -362,7 +366,7 @@ class Run:
                 raise KeyboardInterrupt
             self.state["stage_done"][str(self.stage)] = {
                 "steps": self.stage_steps(), "tolerance_m": cur.tolerance, "success_rate": cur.success_rate,
-                "converged": self.converged}
+                "converged": self.converged, "noise": cfg.noise.model_dump()}
             self.log_row()
             self.state["stage_index"] += 1
             self.state["stage_start"] = int(self.model.num_timesteps)
@@ -372,6 +376,39 @@ class Run:
             self.converged = False
         self.export()
         return self.state
+
+    def init_from_policy(self, directory: Path) -> None:
+        """Fine-tune an exported policy (e.g. a shipped one, under other noise or the other condition): its
+        actor, fresh critics that learn during the critic warm-up, its entropy coefficient if it recorded
+        one, and the tolerance it reached in this stage."""
+        from vkbd.policy.io import load_policy
+
+        cfg = self.cfg
+        policy = load_policy(directory)
+        missing, unexpected = self.model.actor.load_state_dict(policy.actor.state_dict(), strict=False)
+        if unexpected or any(not k.startswith("features_extractor") for k in missing):
+            raise VkbdError(f"--init-from {directory}: actor does not fit this network ({missing or unexpected})")
+        meta = policy.metadata
+        ent = meta.get("ent_coef", cfg.ent_coef_init) if cfg.ent_coef_from_init else cfg.ent_coef_init
+        with torch.no_grad():
+            self.model.log_ent_coef.fill_(float(np.log(ent)))
+        self.state["init_from"] = str(directory)
+        self.state["init_from_policy"] = {"name": policy.name, "condition": meta["condition"],
+                                          "noise": meta.get("noise"), "ent_coef": float(ent)}
+        for s, done in meta.get("stages", {}).items():
+            if int(s) != self.stage:
+                self.state["stage_done"][s] = dict(done, run=done.get("run", str(directory)),
+                                                   condition=done.get("condition", meta["condition"]),
+                                                   noise=done.get("noise", meta.get("noise")))
+        self.state["wall_s_init_from"] = meta.get("wall_s_including_init_from", meta.get("wall_s", 0.0))
+        # env steps behind that policy: the stages its own run trained, plus what that run started from
+        self.state["init_from_steps"] = sum(int(d.get("steps", 0)) for d in meta.get("stages", {}).values()
+                                            if "run" not in d) + int(meta.get("init_from_steps", 0))
+        inherited = meta.get("stages", {}).get(str(self.stage))
+        if cfg.inherit_curriculum and inherited and "tolerance_m" in inherited:
+            cur = self.batch.curriculum
+            cur.tolerance, cur.last_change = float(inherited["tolerance_m"]), 0
+            self.state["inherited_tolerance_m"] = cur.tolerance
 
     def export(self, directory: Path | None = None, snapshot: dict | None = None) -> Path:
         """Actor-only policy + metadata into DIR/policy (what `policies/<condition>/` ships)."""
@@ -398,9 +435,13 @@ class Run:
         stages = {k: dict(v) for k, v in self.state["stage_done"].items()}
         if snapshot is not None:  # a mid-stage snapshot: its own step, tolerance and success
             stages[str(self.stage)] = {"steps": snapshot["step"], "tolerance_m": snapshot["tolerance_m"],
-                                       "success_rate": snapshot["success_rate"], "snapshot": True}
+                                       "success_rate": snapshot["success_rate"], "snapshot": True,
+                                       "noise": cfg.noise.model_dump()}
         meta["stages"] = stages
         meta["learning_rate"], meta["gamma"] = cfg.learning_rate, cfg.gamma
+        meta["ent_coef"] = float(self.model.log_ent_coef.detach().exp())  # lets a fine-tune start where this ended
+        if self.state.get("init_from_policy"):
+            meta["init_from_policy"] = self.state["init_from_policy"]
         if self.state.get("init_from_steps"):
             meta["init_from_steps"] = self.state["init_from_steps"]  # env steps of the run it started from
         if self.state.get("inherited_tolerance_m") is not None:
