@@ -96,3 +96,22 @@ def test_train_cli_errors(tmp_path):
                       "neither a training checkpoint nor a policy")
     assert_user_error(run_cli("train", "--noise-signal", "-1", "--out", tmp_path / "x"), "--noise-signal")
     assert_user_error(run_cli("train", "--corpus", tmp_path / "nope.txt", "--out", tmp_path / "y"), "nope.txt")
+
+
+def test_critic_targets_are_bounded_by_the_largest_return(tmp_path):
+    import torch
+
+    run = Run(small_config(tmp_path, stages=[2]), resume=False)
+    run.build_model(2)
+    model = run.model
+    assert model.q_max == 10.0  # stage 2: the correct-key reward is the most an episode can earn
+    obs, act = torch.randn(64, 24), torch.rand(64, 7) * 2 - 1
+    with torch.no_grad():
+        for p in model.critic_target.parameters():
+            p.add_(1.0)  # push the target critics' outputs far up
+        raw = model.critic(obs, act)[0]
+        model.critic.load_state_dict(model.critic_target.state_dict())
+        unbounded = model.critic(obs, act)[0]
+        bounded = model.critic_target(obs, act)
+    assert unbounded.max() > 10.0 and not torch.equal(raw, unbounded)
+    assert all(q.max() <= 10.0 for q in bounded) and torch.equal(bounded[0], unbounded.clamp(max=10.0))

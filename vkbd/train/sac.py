@@ -47,6 +47,20 @@ class _SAC(SAC):
 
     warmup_with_policy = False
     freeze_actor = False
+    q_max: float | None = None  # the largest return an episode can earn (stage 2: the correct-key reward)
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        # Bound the bootstrapped targets by the largest return an episode can have. Without it the critics
+        # drifted above it in stage 2 (actor loss -12 where no return exceeds +10) and each drift ended in a
+        # collapse of the policy (96 % -> 6 % correct first hits within 30k steps).
+        forward = self.critic_target.forward
+
+        def bounded(obs, actions):
+            qs = forward(obs, actions)
+            return qs if self.q_max is None else tuple(q.clamp(max=self.q_max) for q in qs)
+
+        self.critic_target.forward = bounded
 
     def _sample_action(self, learning_starts, action_noise=None, n_envs=1):
         return super()._sample_action(0 if self.warmup_with_policy else learning_starts, action_noise, n_envs)
@@ -311,6 +325,7 @@ class Run:
             self.model.replay_buffer.reset()
             self.model._last_obs = None
         self.model.warmup_with_policy = self.continues_trained_networks(stage)
+        self.model.q_max = task.reach_bonus if stage == 1 else task.reward_correct
 
     def execute(self) -> dict:
         cfg = self.cfg
