@@ -85,6 +85,15 @@ def test_train_interrupt_checkpoint_and_resume(tmp_path, monkeypatch):
     assert m3["noise"] == {"signal_sd": 0.5, "constant_sd": 0.1} and m3["stages"]["1"]["steps"] == 1600
     assert m3["init_from_steps"] == 800 + meta2["init_from_steps"] and m3["init_from_policy"]["ent_coef"] == meta2["ent_coef"]
     assert m3["inherited_tolerance_m"] == meta2["stages"]["2"]["tolerance_m"]
+    # --init-actor: run2's critics (and tolerance) with the first run's actor on top
+    cfg4 = small_config(tmp_path, stages=[2], init_from=str(tmp_path / "run2"), condition="surface",
+                        init_actor=str(tmp_path / "run" / "policy"), critic_warmup_steps=10_000)
+    cfg4 = cfg4.model_copy(update={"out": str(tmp_path / "run4")})
+    Run(cfg4, resume=False).execute()
+    pol4 = load_policy(tmp_path / "run4" / "policy", "surface")
+    for k, v in pol.actor.state_dict().items():
+        assert (pol4.actor.state_dict()[k] == v).all(), k
+    assert pol4.metadata["init_actor"]["name"] == pol.name and pol4.metadata["init_from"] == str(tmp_path / "run2")
 
 
 def test_train_cli_errors(tmp_path):
@@ -95,6 +104,7 @@ def test_train_cli_errors(tmp_path):
     assert_user_error(run_cli("train", "--stage", "2", "--init-from", tmp_path, "--out", tmp_path / "x"),
                       "neither a training checkpoint nor a policy")
     assert_user_error(run_cli("train", "--noise-signal", "-1", "--out", tmp_path / "x"), "--noise-signal")
+    assert_user_error(run_cli("train", "--init-actor", tmp_path, "--out", tmp_path / "x"), "--init-actor")
     assert_user_error(run_cli("train", "--corpus", tmp_path / "nope.txt", "--out", tmp_path / "y"), "nope.txt")
 
 

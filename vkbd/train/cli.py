@@ -27,6 +27,7 @@ def train_command(
     n_envs: int = typer.Option(16, "--n-envs", help="arms stepped together in one process"),
     gradient_steps: int = typer.Option(2, "--gradient-steps", help="SAC updates per vector step of n-envs env steps"),
     init_from: Optional[Path] = typer.Option(None, "--init-from", help="start from another run's checkpoint (e.g. a stage-1 run)"),
+    init_actor: Optional[Path] = typer.Option(None, "--init-actor", help="with --init-from RUN: take the actor from this exported policy instead"),
     checkpoint_every: float = typer.Option(300.0, "--checkpoint-every", help="seconds between checkpoints"),
     threads: int = typer.Option(1, "--threads", help="torch threads"),
     learning_rate: Optional[float] = typer.Option(None, "--learning-rate", help="Adam learning rate (actor, critics, entropy); default 3e-4"),
@@ -57,6 +58,8 @@ def train_command(
     if init_from is not None and not (init_from / "checkpoint" / "nets.pt").is_file() \
             and not (init_from / "metadata.json").is_file():
         raise VkbdError(f"--init-from: {init_from} holds neither a training checkpoint nor a policy")
+    if init_actor is not None and (init_from is None or not (init_actor / "metadata.json").is_file()):
+        raise VkbdError("--init-actor needs --init-from RUN and a policy directory (actor.safetensors + metadata.json)")
     for name, value in (("--noise-signal", noise_signal), ("--noise-constant", noise_constant),
                         ("--learning-rate", learning_rate), ("--ent-coef", ent_coef)):
         if value is not None and value < 0 or (name in ("--learning-rate", "--ent-coef") and value == 0):
@@ -83,7 +86,7 @@ def train_command(
         steps={s: (steps if steps is not None else defaults[s]) for s in (1, 2)},
         layout=str(layout or default_layout_path()), corpus=str(corpus) if corpus else None,
         out=str(out or Path("runs") / condition), seed=seed, n_envs=n_envs, gradient_steps=gradient_steps,
-        init_from=str(init_from) if init_from else None, checkpoint_every_s=checkpoint_every, torch_threads=threads,
+        init_from=str(init_from) if init_from else None, init_actor=str(init_actor) if init_actor else None, checkpoint_every_s=checkpoint_every, torch_threads=threads,
         learning_rate=pick(learning_rate, "learning_rate"), gamma=pick(gamma, "gamma"), noise=noise,
         ent_coef_init=pick(ent_coef, "ent_coef_init"), critic_warmup_steps=pick(critic_warmup, "critic_warmup_steps"),
         ent_coef_from_init=ent_coef is None,

@@ -100,6 +100,7 @@ class TrainConfig(BaseModel):
     torch_threads: int = 1
     stop_stage1_at_floor: bool = True  # stage 1 "until convergence": stop once at the key radius and > 90 %
     init_from: str | None = None  # start from another run's checkpoint (e.g. a shared stage-1 run)
+    init_actor: str | None = None  # then replace its actor by this exported policy's
     critic_warmup_steps: int = 20_000  # stage >= 2 on trained networks: actor frozen this many env steps
     inherit_curriculum: bool = True  # --init-from a run that trained this stage: continue its tolerance
     snapshot_window: int = 200  # episodes behind a best-policy snapshot's success rate
@@ -355,6 +356,8 @@ class Run:
                     cur = self.batch.curriculum
                     cur.tolerance, cur.last_change = float(inherited["tolerance"]), 0
                     self.state["inherited_tolerance_m"] = cur.tolerance
+            if first_build and not self.resume and cfg.init_actor:
+                self.replace_actor(Path(cfg.init_actor))
             if not self.resume:  # a fresh stage starts counting here; a resumed one kept its start
                 self.state["stage_start"] = int(self.model.num_timesteps)
             self.stage_t0 = time.monotonic()
@@ -425,6 +428,22 @@ class Run:
             cur.tolerance, cur.last_change = float(inherited["tolerance_m"]), 0
             self.state["inherited_tolerance_m"] = cur.tolerance
 
+    def replace_actor(self, directory: Path) -> None:
+        """--init-actor: another policy's actor on top of --init-from's critics (a fresh Adam for it). The
+        critics know the task; the critic warm-up fits them to the new actor before it learns."""
+        from vkbd.policy.io import load_policy
+
+        policy = load_policy(directory)
+        missing, unexpected = self.model.actor.load_state_dict(policy.actor.state_dict(), strict=False)
+        if unexpected or any(not k.startswith("features_extractor") for k in missing):
+            raise VkbdError(f"--init-actor {directory}: actor does not fit this network ({missing or unexpected})")
+        self.model.actor.optimizer = type(self.model.actor.optimizer)(self.model.actor.parameters(),
+                                                                      lr=self.cfg.learning_rate)
+        meta = policy.metadata
+        self.state["init_actor"] = {"policy": str(directory), "name": policy.name, "condition": meta["condition"],
+                                    "noise": meta.get("noise"), "stages": meta.get("stages"),
+                                    "init_from_steps": meta.get("init_from_steps", 0)}
+
     def export(self, directory: Path | None = None, snapshot: dict | None = None) -> Path:
         """Actor-only policy + metadata into DIR/policy (what `policies/<condition>/` ships)."""
         import mujoco
@@ -457,6 +476,8 @@ class Run:
         meta["ent_coef"] = float(self.model.log_ent_coef.detach().exp())  # lets a fine-tune start where this ended
         if self.state.get("init_from_policy"):
             meta["init_from_policy"] = self.state["init_from_policy"]
+        if self.state.get("init_actor"):
+            meta["init_actor"] = self.state["init_actor"]  # where the actor came from (--init-actor)
         if self.state.get("init_from_steps"):
             meta["init_from_steps"] = self.state["init_from_steps"]  # env steps of the run it started from
         if self.state.get("inherited_tolerance_m") is not None:
