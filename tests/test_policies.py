@@ -55,3 +55,14 @@ def test_loading_checks_condition_and_integrity(tmp_path):
         load_policy(copy)
     with pytest.raises(VkbdError, match="not a policy directory"):
         load_policy(tmp_path)
+
+
+def test_policy_remembers_the_arm_it_was_trained_with(tmp_path):
+    from vkbd.model.arm import LEGACY_DAMPING, ArmConfig
+    from vkbd.policy.actor import Actor
+    from vkbd.policy.io import LoadedPolicy
+
+    legacy = LoadedPolicy(Actor(), {"condition": "mid-air"}, tmp_path)
+    assert legacy.arm().damping == LEGACY_DAMPING != ArmConfig().damping
+    recorded = LoadedPolicy(Actor(), {"condition": "mid-air", "arm": {"damping": [2.0] * 7}}, tmp_path)
+    assert recorded.arm().damping == (2.0,) * 7 and recorded.arm().armature == ArmConfig().armature

@@ -31,6 +31,10 @@ class SegmentFractions(BaseModel):
     gyration: tuple[float, float, float]  # radii of gyration (sagittal, transverse, longitudinal) / length
 
 
+# Joint damping before policies recorded their arm (metadata "arm"): what a policy without it was trained with.
+LEGACY_DAMPING: tuple[float, ...] = (1.0, 1.0, 0.5, 0.5, 0.05, 0.05, 0.05)
+
+
 class ArmConfig(BaseModel):
     """Anthropometry and joint dynamics of the arm. A later issue randomises these values."""
 
@@ -50,9 +54,11 @@ class ArmConfig(BaseModel):
     upper_arm: SegmentFractions = SegmentFractions(mass=0.0271, com=0.5772, gyration=(0.285, 0.269, 0.158))
     forearm: SegmentFractions = SegmentFractions(mass=0.0162, com=0.4574, gyration=(0.276, 0.265, 0.121))
     hand: SegmentFractions = SegmentFractions(mass=0.0061, com=0.7900, gyration=(0.628, 0.513, 0.401))
-    # Joint dynamics: light distal segments need armature and damping to stay stable.
+    # Joint dynamics: light distal segments need armature and damping to stay stable. The damping also
+    # stands in for the muscles' force-velocity resistance that direct torque actuators lack: with an
+    # eighth of it (1, 1, 0.5, 0.5, 0.05, ...) the trained agent typed at 130 ms per key (docs/arm-model.md).
     armature: tuple[float, ...] = (0.1, 0.1, 0.05, 0.05, 0.01, 0.01, 0.01)
-    damping: tuple[float, ...] = (1.0, 1.0, 0.5, 0.5, 0.05, 0.05, 0.05)
+    damping: tuple[float, ...] = (8.0, 8.0, 4.0, 4.0, 0.4, 0.4, 0.4)
     timestep_s: float = Field(0.002, gt=0)
 
     @property

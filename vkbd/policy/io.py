@@ -35,6 +35,13 @@ class LoadedPolicy:
     def __init__(self, actor: Actor, metadata: dict, directory: Path):
         self.actor, self.metadata, self.directory = actor, metadata, directory
 
+    def arm(self):
+        """The arm the policy was trained with (its metadata's joint dynamics over today's defaults)."""
+        from vkbd.model.arm import LEGACY_DAMPING, ArmConfig
+
+        recorded = self.metadata.get("arm", {"damping": LEGACY_DAMPING})
+        return ArmConfig(**{k: tuple(v) for k, v in recorded.items()})
+
     @property
     def condition(self) -> str:
         return self.metadata["condition"]

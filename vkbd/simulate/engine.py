@@ -72,7 +72,7 @@ def _run_batches(layout: Layout, condition: str, policy: LoadedPolicy, jobs: dic
         if not seqs:
             continue
         b = TypingBatch(layouts[hand], condition, min(64, len(seqs)), task, JobQueue(seqs),
-                        _fixed_curriculum(tolerance), seed=seed * 7919 + h)
+                        _fixed_curriculum(tolerance), seed=seed * 7919 + h, arm=policy.arm())
         for i in range(b.n):
             b.begin_phrase(i)
         batches[hand] = b

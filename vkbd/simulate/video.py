@@ -46,7 +46,8 @@ def render_phrase(layout: Layout, condition: str, policy_dir, phrase: str, path:
         seq = np.array([index[l] for l, h in zip(labels, order) if h == hand])
         if hand == LEFT and hands == 1:
             continue
-        b = TypingBatch(lay, condition, 1, task, JobQueue([seq] if len(seq) else []), _fixed_curriculum(0.0), seed=seed)
+        b = TypingBatch(lay, condition, 1, task, JobQueue([seq] if len(seq) else []), _fixed_curriculum(0.0), seed=seed,
+                        arm=policy.arm())
         if len(seq):
             b.begin_phrase(0)
         else:

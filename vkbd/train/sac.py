@@ -30,6 +30,7 @@ from vkbd.env.noise import MotorNoise
 from vkbd.env.typing_env import TypingVecEnv, make_batch, make_curriculum
 from vkbd.errors import VkbdError
 from vkbd.layout import load_layout
+from vkbd.model.arm import ArmConfig
 from vkbd.paths import default_layout_path
 from vkbd.policy.actor import actor_state_from_sb3
 from vkbd.policy.io import save_policy
@@ -458,6 +459,7 @@ class Run:
             "stages": self.state["stage_done"],
             "init_from": self.state.get("init_from"),
             "noise": cfg.noise.model_dump(),
+            "arm": {k: list(v) for k, v in ArmConfig().model_dump(include={"armature", "damping"}).items()},
             "control_dt_s": TaskConfig().control_dt_s,
             "seed": cfg.seed,
             "n_envs": cfg.n_envs, "gradient_steps": cfg.gradient_steps,
