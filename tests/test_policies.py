@@ -28,6 +28,9 @@ def test_shipped_policy_metadata(condition):
     assert {"signal_sd", "constant_sd"} <= set(meta["noise"]) and isinstance(meta["seed"], int)
     assert {"vkbd", "mujoco", "stable-baselines3", "torch"} <= set(meta["versions"])
     assert (directory / "actor.safetensors").stat().st_size < 5_000_000
+    from vkbd.model.arm import ArmConfig
+
+    assert pol.arm() == ArmConfig()  # trained (stage 2) on today's arm model
 
 
 @pytest.mark.parametrize("condition", CONDITIONS)
