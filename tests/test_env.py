@@ -259,3 +259,14 @@ def test_no_hit_on_the_way_back_up_through_a_mid_air_keyboard():
     _place(b, 0, [g.x, g.y, 0.03])
     b.register_contacts(0, 0.4)
     assert b.state[0].armed
+
+
+@pytest.mark.parametrize("condition", ["mid-air", "surface"])
+def test_every_phrase_starts_with_the_arm_clear_of_the_keyboard(condition):
+    lay = default_layout()
+    b = make_batch(lay, condition, 1, TaskConfig(stage=2, reset_noise_deg=15.0), seed=3)  # noisier than default
+    starts = []
+    for _ in range(300):
+        b.reset_arm(0)
+        starts.append(b.state[0].armed and not b.scan_contacts(b.datas[0])[0])
+    assert all(starts)  # with 15 deg of noise many raw draws touch the keyboard; those are redrawn
