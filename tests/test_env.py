@@ -270,3 +270,17 @@ def test_every_phrase_starts_with_the_arm_clear_of_the_keyboard(condition):
         b.reset_arm(0)
         starts.append(b.state[0].armed and not b.scan_contacts(b.datas[0])[0])
     assert all(starts)  # with 15 deg of noise many raw draws touch the keyboard; those are redrawn
+
+
+def test_optional_activation_lag_filters_the_torque():
+    from vkbd.model.arm import ArmConfig
+    from vkbd.model.compile import compile_model
+
+    lay = default_layout()
+    assert compile_model(lay, "mid-air").na == 0  # default: the paper's instantaneous torque
+    m = compile_model(lay, "mid-air", ArmConfig(activation_tau_s=0.04))
+    d = mujoco.MjData(m)
+    d.ctrl[:] = 1.0
+    for _ in range(10):  # 20 ms
+        mujoco.mj_step(m, d)
+    assert np.allclose(d.act, 1 - np.exp(-0.02 / 0.04), atol=1e-6)

@@ -69,3 +69,5 @@ def test_policy_remembers_the_arm_it_was_trained_with(tmp_path):
     assert legacy.arm().damping == LEGACY_DAMPING != ArmConfig().damping
     recorded = LoadedPolicy(Actor(), {"condition": "mid-air", "arm": {"damping": [2.0] * 7}}, tmp_path)
     assert recorded.arm().damping == (2.0,) * 7 and recorded.arm().armature == ArmConfig().armature
+    lagged = LoadedPolicy(Actor(), {"condition": "mid-air", "arm": {"activation_tau_s": 0.03}}, tmp_path)
+    assert lagged.arm().activation_tau_s == 0.03 and recorded.arm().activation_tau_s == 0.0

@@ -87,13 +87,15 @@ def test_train_interrupt_checkpoint_and_resume(tmp_path, monkeypatch):
     assert m3["inherited_tolerance_m"] == meta2["stages"]["2"]["tolerance_m"]
     # --init-actor: run2's critics (and tolerance) with the first run's actor on top
     cfg4 = small_config(tmp_path, stages=[2], init_from=str(tmp_path / "run2"), condition="surface",
-                        init_actor=str(tmp_path / "run" / "policy"), critic_warmup_steps=10_000)
+                        init_actor=str(tmp_path / "run" / "policy"), critic_warmup_steps=10_000,
+                        activation_tau_s=0.02)
     cfg4 = cfg4.model_copy(update={"out": str(tmp_path / "run4")})
     Run(cfg4, resume=False).execute()
     pol4 = load_policy(tmp_path / "run4" / "policy", "surface")
     for k, v in pol.actor.state_dict().items():
         assert (pol4.actor.state_dict()[k] == v).all(), k
     assert pol4.metadata["init_actor"]["name"] == pol.name and pol4.metadata["init_from"] == str(tmp_path / "run2")
+    assert pol4.arm().activation_tau_s == 0.02  # the run's arm had the lag, and the policy records it
 
 
 def test_train_cli_errors(tmp_path):

@@ -67,9 +67,9 @@ def make_stimuli(layout: Layout, stage: int, corpus: str | None = None):
 
 
 def make_batch(layout: Layout, condition: str, n: int, task: TaskConfig, corpus: str | None = None,
-               curriculum: Curriculum | None = None, seed: int = 0) -> TypingBatch:
+               curriculum: Curriculum | None = None, seed: int = 0, arm=None) -> TypingBatch:
     return TypingBatch(layout, condition, n, task, make_stimuli(layout, task.stage, corpus),
-                       curriculum or make_curriculum(layout, task.stage), seed=seed)
+                       curriculum or make_curriculum(layout, task.stage), seed=seed, arm=arm)
 
 
 class TypingEnv(gym.Env):

@@ -59,6 +59,9 @@ class ArmConfig(BaseModel):
     # eighth of it (1, 1, 0.5, 0.5, 0.05, ...) the trained agent typed at 130 ms per key (docs/arm-model.md).
     armature: tuple[float, ...] = (0.1, 0.1, 0.05, 0.05, 0.01, 0.01, 0.01)
     damping: tuple[float, ...] = (8.0, 8.0, 4.0, 4.0, 0.4, 0.4, 0.4)
+    # Muscle activation lag: torque follows the (perturbed) action through a first-order filter with this
+    # time constant. 0 = the paper's instantaneous torque; > 0 is an experiment (docs/arm-model.md).
+    activation_tau_s: float = Field(0.0, ge=0)
     timestep_s: float = Field(0.002, gt=0)
 
     @property
@@ -147,6 +150,8 @@ def add_right_arm(spec: mujoco.MjSpec, cfg: ArmConfig | None = None) -> None:
             gear=[j.peak_torque_nm, 0, 0, 0, 0, 0],
             ctrlrange=[-1.0, 1.0],
             ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            **({"dyntype": mujoco.mjtDyn.mjDYN_FILTEREXACT,
+                "dynprm": [cfg.activation_tau_s] + [0.0] * 9} if cfg.activation_tau_s > 0 else {}),
         )
 
 

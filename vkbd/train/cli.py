@@ -28,6 +28,7 @@ def train_command(
     gradient_steps: int = typer.Option(2, "--gradient-steps", help="SAC updates per vector step of n-envs env steps"),
     init_from: Optional[Path] = typer.Option(None, "--init-from", help="start from another run's checkpoint (e.g. a stage-1 run)"),
     init_actor: Optional[Path] = typer.Option(None, "--init-actor", help="with --init-from RUN: take the actor from this exported policy instead"),
+    activation_tau: Optional[float] = typer.Option(None, "--activation-tau", help="muscle activation lag of the arm in seconds (first-order; default 0 = instantaneous torque, as the paper)"),
     checkpoint_every: float = typer.Option(300.0, "--checkpoint-every", help="seconds between checkpoints"),
     threads: int = typer.Option(1, "--threads", help="torch threads"),
     learning_rate: Optional[float] = typer.Option(None, "--learning-rate", help="Adam learning rate (actor, critics, entropy); default 3e-4"),
@@ -61,7 +62,8 @@ def train_command(
     if init_actor is not None and (init_from is None or not (init_actor / "metadata.json").is_file()):
         raise VkbdError("--init-actor needs --init-from RUN and a policy directory (actor.safetensors + metadata.json)")
     for name, value in (("--noise-signal", noise_signal), ("--noise-constant", noise_constant),
-                        ("--learning-rate", learning_rate), ("--ent-coef", ent_coef)):
+                        ("--learning-rate", learning_rate), ("--ent-coef", ent_coef),
+                        ("--activation-tau", activation_tau)):
         if value is not None and value < 0 or (name in ("--learning-rate", "--ent-coef") and value == 0):
             raise VkbdError(f"{name} must be positive, got {value}")
     base = TrainConfig()
@@ -89,7 +91,7 @@ def train_command(
         init_from=str(init_from) if init_from else None, init_actor=str(init_actor) if init_actor else None, checkpoint_every_s=checkpoint_every, torch_threads=threads,
         learning_rate=pick(learning_rate, "learning_rate"), gamma=pick(gamma, "gamma"), noise=noise,
         ent_coef_init=pick(ent_coef, "ent_coef_init"), critic_warmup_steps=pick(critic_warmup, "critic_warmup_steps"),
-        ent_coef_from_init=ent_coef is None,
+        ent_coef_from_init=ent_coef is None, activation_tau_s=pick(activation_tau, "activation_tau_s"),
     )
     import signal
 

@@ -102,6 +102,7 @@ class TrainConfig(BaseModel):
     stop_stage1_at_floor: bool = True  # stage 1 "until convergence": stop once at the key radius and > 90 %
     init_from: str | None = None  # start from another run's checkpoint (e.g. a shared stage-1 run)
     init_actor: str | None = None  # then replace its actor by this exported policy's
+    activation_tau_s: float = Field(0.0, ge=0)  # muscle activation lag of the arm (ArmConfig), 0 = none
     critic_warmup_steps: int = 20_000  # stage >= 2 on trained networks: actor frozen this many env steps
     inherit_curriculum: bool = True  # --init-from a run that trained this stage: continue its tolerance
     snapshot_window: int = 200  # episodes behind a best-policy snapshot's success rate
@@ -313,7 +314,8 @@ class Run:
         if saved:
             curriculum.load_state_dict(saved)
         seed = cfg.seed * 1000 + stage
-        self.batch = make_batch(self.layout, cfg.condition, cfg.n_envs, task, cfg.corpus, curriculum, seed=seed)
+        self.batch = make_batch(self.layout, cfg.condition, cfg.n_envs, task, cfg.corpus, curriculum, seed=seed,
+                                arm=ArmConfig(activation_tau_s=cfg.activation_tau_s))
         env = TypingVecEnv(self.batch)
         if self.model is None:
             self.model = _SAC("MlpPolicy", env, learning_rate=cfg.learning_rate, buffer_size=cfg.buffer_size,
@@ -459,7 +461,8 @@ class Run:
             "stages": self.state["stage_done"],
             "init_from": self.state.get("init_from"),
             "noise": cfg.noise.model_dump(),
-            "arm": {k: list(v) for k, v in ArmConfig().model_dump(include={"armature", "damping"}).items()},
+            "arm": {k: (list(v) if isinstance(v, tuple) else v) for k, v in ArmConfig(
+                activation_tau_s=cfg.activation_tau_s).model_dump(include={"armature", "damping", "activation_tau_s"}).items()},
             "control_dt_s": TaskConfig().control_dt_s,
             "seed": cfg.seed,
             "n_envs": cfg.n_envs, "gradient_steps": cfg.gradient_steps,
