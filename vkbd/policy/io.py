@@ -40,7 +40,7 @@ class LoadedPolicy:
         from vkbd.model.arm import LEGACY_DAMPING, ArmConfig
 
         recorded = self.metadata.get("arm", {"damping": LEGACY_DAMPING})
-        return ArmConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in recorded.items()})
+        return ArmConfig(**recorded)
 
     @property
     def condition(self) -> str:

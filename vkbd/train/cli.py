@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 from typing import Optional
@@ -64,14 +65,12 @@ def train_command(
     for name, value in (("--noise-signal", noise_signal), ("--noise-constant", noise_constant),
                         ("--learning-rate", learning_rate), ("--ent-coef", ent_coef),
                         ("--activation-tau", activation_tau)):
-        if value is not None and value < 0 or (name in ("--learning-rate", "--ent-coef") and value == 0):
+        if value is not None and (value < 0 or (value == 0 and name in ("--learning-rate", "--ent-coef"))):
             raise VkbdError(f"{name} must be positive, got {value}")
     base = TrainConfig()
     saved = {}
     ckpt_state = (out or Path("runs") / condition) / "checkpoint" / "state.json"
     if resume and ckpt_state.is_file():  # --resume keeps the run's own settings unless a flag overrides them
-        import json
-
         saved = json.loads(ckpt_state.read_text()).get("config", {})
     noise = dict(saved.get("noise", base.noise.model_dump()))
     if noise_signal is not None:
@@ -91,7 +90,7 @@ def train_command(
         init_from=str(init_from) if init_from else None, init_actor=str(init_actor) if init_actor else None, checkpoint_every_s=checkpoint_every, torch_threads=threads,
         learning_rate=pick(learning_rate, "learning_rate"), gamma=pick(gamma, "gamma"), noise=noise,
         ent_coef_init=pick(ent_coef, "ent_coef_init"), critic_warmup_steps=pick(critic_warmup, "critic_warmup_steps"),
-        ent_coef_from_init=ent_coef is None, activation_tau_s=pick(activation_tau, "activation_tau_s"),
+        activation_tau_s=pick(activation_tau, "activation_tau_s"),
     )
     import signal
 

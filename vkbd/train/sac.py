@@ -73,6 +73,9 @@ class _SAC(SAC):
                 group["lr"] = 0.0
 
 
+DEFAULT_ENT_COEF = 0.1  # SB3's default of 1.0 pays so much entropy per step that the agent avoids ending episodes
+
+
 class TrainConfig(BaseModel):
     """One training run. Defaults are what the shipped policies used (see their metadata.json)."""
 
@@ -92,8 +95,8 @@ class TrainConfig(BaseModel):
     tau: float = 0.005
     buffer_size: int = 300_000
     learning_starts: int = 5_000
-    ent_coef_init: float = 0.1  # SB3's default of 1.0 pays so much entropy per step that the agent avoids ending episodes
-    ent_coef_from_init: bool = True  # --init-from a policy that recorded its entropy coefficient: start from that
+    # Initial entropy coefficient; None: what an --init-from policy ended with, else DEFAULT_ENT_COEF.
+    ent_coef_init: float | None = None
     hidden: tuple[int, int] = (256, 256)
     noise: MotorNoise = MotorNoise()
     checkpoint_every_s: float = Field(300.0, gt=0)
@@ -206,6 +209,7 @@ class Run:
         self.progress = progress
         self.task_id = None
         self.layout = load_layout(cfg.layout)
+        self.arm = ArmConfig(activation_tau_s=cfg.activation_tau_s)
         self.state: dict = {"stage_index": 0, "stage_start": 0, "stage_done": {}, "wall_s": 0.0,
                             "curriculum": {}, "success": {}, "config": cfg.model_dump(mode="json")}
         self.converged = False
@@ -315,13 +319,13 @@ class Run:
             curriculum.load_state_dict(saved)
         seed = cfg.seed * 1000 + stage
         self.batch = make_batch(self.layout, cfg.condition, cfg.n_envs, task, cfg.corpus, curriculum, seed=seed,
-                                arm=ArmConfig(activation_tau_s=cfg.activation_tau_s))
+                                arm=self.arm)
         env = TypingVecEnv(self.batch)
         if self.model is None:
             self.model = _SAC("MlpPolicy", env, learning_rate=cfg.learning_rate, buffer_size=cfg.buffer_size,
                              learning_starts=cfg.learning_starts, batch_size=cfg.batch_size, tau=cfg.tau,
                              gamma=cfg.gamma, train_freq=1, gradient_steps=cfg.gradient_steps,
-                             ent_coef=f"auto_{cfg.ent_coef_init}", policy_kwargs=dict(net_arch=list(cfg.hidden)),
+                             ent_coef=f"auto_{cfg.ent_coef_init or DEFAULT_ENT_COEF}", policy_kwargs=dict(net_arch=list(cfg.hidden)),
                              seed=seed, device="cpu", verbose=0)
         else:
             # New stage: new reward, so a new replay buffer; networks and optimisers carry over.
@@ -356,9 +360,7 @@ class Run:
                 self.state["init_from_steps"] = init_state.get("num_timesteps", 0)
                 inherited = init_state.get("curriculum", {}).get(str(self.stage))
                 if cfg.inherit_curriculum and inherited:
-                    cur = self.batch.curriculum
-                    cur.tolerance, cur.last_change = float(inherited["tolerance"]), 0
-                    self.state["inherited_tolerance_m"] = cur.tolerance
+                    self.inherit_tolerance(inherited["tolerance"])
             if first_build and not self.resume and cfg.init_actor:
                 self.replace_actor(Path(cfg.init_actor))
             if not self.resume:  # a fresh stage starts counting here; a resumed one kept its start
@@ -398,19 +400,30 @@ class Run:
         self.export()
         return self.state
 
+    def load_actor(self, directory: Path, option: str):
+        """An exported policy's weights into SB3's actor (the same network; see vkbd.policy.actor)."""
+        from vkbd.policy.io import load_policy
+
+        policy = load_policy(directory)
+        missing, unexpected = self.model.actor.load_state_dict(policy.actor.state_dict(), strict=False)
+        if unexpected or any(not k.startswith("features_extractor") for k in missing):
+            raise VkbdError(f"{option} {directory}: actor does not fit this network ({missing or unexpected})")
+        return policy
+
+    def inherit_tolerance(self, tolerance: float) -> None:
+        """Continue the tolerance a run started from had reached in this stage (fresh 20k-step spacing)."""
+        cur = self.batch.curriculum
+        cur.tolerance, cur.last_change = float(tolerance), 0
+        self.state["inherited_tolerance_m"] = cur.tolerance
+
     def init_from_policy(self, directory: Path) -> None:
         """Fine-tune an exported policy (e.g. a shipped one, under other noise or the other condition): its
         actor, fresh critics that learn during the critic warm-up, its entropy coefficient if it recorded
         one, and the tolerance it reached in this stage."""
-        from vkbd.policy.io import load_policy
-
         cfg = self.cfg
-        policy = load_policy(directory)
-        missing, unexpected = self.model.actor.load_state_dict(policy.actor.state_dict(), strict=False)
-        if unexpected or any(not k.startswith("features_extractor") for k in missing):
-            raise VkbdError(f"--init-from {directory}: actor does not fit this network ({missing or unexpected})")
+        policy = self.load_actor(directory, "--init-from")
         meta = policy.metadata
-        ent = meta.get("ent_coef", cfg.ent_coef_init) if cfg.ent_coef_from_init else cfg.ent_coef_init
+        ent = cfg.ent_coef_init or meta.get("ent_coef", DEFAULT_ENT_COEF)
         with torch.no_grad():
             self.model.log_ent_coef.fill_(float(np.log(ent)))
         self.state["init_from"] = str(directory)
@@ -427,19 +440,12 @@ class Run:
                                             if "run" not in d) + int(meta.get("init_from_steps", 0))
         inherited = meta.get("stages", {}).get(str(self.stage))
         if cfg.inherit_curriculum and inherited and "tolerance_m" in inherited:
-            cur = self.batch.curriculum
-            cur.tolerance, cur.last_change = float(inherited["tolerance_m"]), 0
-            self.state["inherited_tolerance_m"] = cur.tolerance
+            self.inherit_tolerance(inherited["tolerance_m"])
 
     def replace_actor(self, directory: Path) -> None:
         """--init-actor: another policy's actor on top of --init-from's critics (a fresh Adam for it). The
         critics know the task; the critic warm-up fits them to the new actor before it learns."""
-        from vkbd.policy.io import load_policy
-
-        policy = load_policy(directory)
-        missing, unexpected = self.model.actor.load_state_dict(policy.actor.state_dict(), strict=False)
-        if unexpected or any(not k.startswith("features_extractor") for k in missing):
-            raise VkbdError(f"--init-actor {directory}: actor does not fit this network ({missing or unexpected})")
+        policy = self.load_actor(directory, "--init-actor")
         self.model.actor.optimizer = type(self.model.actor.optimizer)(self.model.actor.parameters(),
                                                                       lr=self.cfg.learning_rate)
         meta = policy.metadata
@@ -461,8 +467,7 @@ class Run:
             "stages": self.state["stage_done"],
             "init_from": self.state.get("init_from"),
             "noise": cfg.noise.model_dump(),
-            "arm": {k: (list(v) if isinstance(v, tuple) else v) for k, v in ArmConfig(
-                activation_tau_s=cfg.activation_tau_s).model_dump(include={"armature", "damping", "activation_tau_s"}).items()},
+            "arm": self.arm.model_dump(mode="json", include={"armature", "damping", "activation_tau_s"}),
             "control_dt_s": TaskConfig().control_dt_s,
             "seed": cfg.seed,
             "n_envs": cfg.n_envs, "gradient_steps": cfg.gradient_steps,
