@@ -270,7 +270,7 @@ def test_every_phrase_starts_with_the_arm_clear_of_the_keyboard(condition):
     starts = []
     for _ in range(300):
         b.reset_arm(0)
-        starts.append(b.state[0].armed and not b.scan_contacts(b.datas[0])[0])
+        starts.append(b.state[0].armed and not b.keyboard_of(0).keypad.touching(b.datas[0]))
     assert all(starts)  # with 15 deg of noise many raw draws touch the keyboard; those are redrawn
 
 
@@ -352,29 +352,56 @@ def test_second_order_motors_filter_the_torque_in_the_physics():
 
 
 def test_motor_noise_is_on_the_excitation_with_its_statistics():
+    """Each draw is held for the noise's interval (40 ms: 20 physics steps, two control periods), then
+    redrawn independently, with the sds of eq. (1)."""
     from vkbd.model.actuator import MotorModel
     from vkbd.model.arm import ArmConfig
 
-    noise = MotorNoise(signal_sd=0.103, constant_sd=0.185)
+    noise = MotorNoise()
+    assert (noise.signal_sd, noise.constant_sd, noise.interval_s) == (0.103, 0.185, 0.04)
     b = make_batch(default_layout(), "mid-air", 1, QUIET.model_copy(update={"noise": noise}))
     b.begin_phrase(0)
     filt = b.filter
     draws = []
-    for _ in range(300):
+    for _ in range(600):
         e0, a0 = b.excitation[0].copy(), b.activation[0].copy()
         b.actuate(0, np.full(7, 0.5))
         U = b._period[2]
         draws.append(U)
         assert b.activation[0] == pytest.approx(filt.state_after(10, e0, a0, U)[1])
     U = np.concatenate(draws)  # one excitation per physics step
+    blocks = U.reshape(-1, 20, 7)
+    assert np.all(blocks == blocks[:, :1])  # held for 20 physics steps
+    held = blocks[:, 0]
     expected_sd = np.sqrt((0.103 * 0.5) ** 2 + 0.185 ** 2)
-    assert U.mean() == pytest.approx(0.5, abs=0.01) and U.std() == pytest.approx(expected_sd, rel=0.05)
-    assert abs(np.corrcoef(U[:-1, 0], U[1:, 0])[0, 1]) < 0.05  # independent from step to step
-    instant = make_batch(default_layout(), "mid-air", 1, QUIET.model_copy(update={"noise": noise}),
+    assert held.mean() == pytest.approx(0.5, abs=0.02) and held.std() == pytest.approx(expected_sd, rel=0.08)
+    assert abs(np.corrcoef(held[:-1, 0], held[1:, 0])[0, 1]) < 0.1  # independent from draw to draw
+    every_step = make_batch(default_layout(), "mid-air", 1,
+                            QUIET.model_copy(update={"noise": MotorNoise(interval_s=0.002)}))
+    every_step.begin_phrase(0)
+    every_step.actuate(0, np.full(7, 0.5))
+    assert len(np.unique(every_step._period[2][:, 0])) == 10  # a draw per physics step
+    instant = make_batch(default_layout(), "mid-air", 1,
+                         QUIET.model_copy(update={"noise": MotorNoise.for_actuator("instant")}),
                          arm=ArmConfig(motor=MotorModel(actuator="instant")))
     instant.begin_phrase(0)
-    acts = instant.actuate(0, np.full(7, 0.5))
-    assert np.all(acts == acts[0])  # instant motors: one draw held over the control period
+    first, second = instant.actuate(0, np.full(7, 0.5)), instant.actuate(0, np.full(7, 0.5))
+    assert np.all(first == first[0]) and np.any(first[0] != second[0])  # the paper: one draw per control period
+
+
+def test_a_hit_starts_the_next_movement_with_a_fresh_noise_draw():
+    b = make_batch(default_layout(), "mid-air", 1, QUIET.model_copy(update={"noise": MotorNoise()}))
+    b.begin_phrase(0)
+    b.actuate(0, np.full(7, 0.5))
+    assert b.noise.left[0] == 10  # half of the 40 ms draw still to hold
+    b.settle(0, 3)
+    assert b.noise.left[0] == 0
+
+
+def test_policies_without_a_noise_interval_keep_the_one_they_were_trained_with():
+    assert MotorNoise.recorded({"signal_sd": 0.103, "constant_sd": 0.185}, "second-order", 0.02).interval_s == 0.002
+    assert MotorNoise.recorded({"signal_sd": 0.1, "constant_sd": 0.02}, "instant", 0.02).interval_s == 0.02
+    assert MotorNoise.recorded({"signal_sd": 0.1, "constant_sd": 0.02, "interval_s": 0.04}, "instant", 0.02).interval_s == 0.04
 
 
 def test_keyboard_geometry_is_drawn_per_phrase():

@@ -1,8 +1,8 @@
 """Batched typing task: N MjData of one scene (or of several keyboard geometries), stepped together.
 
-The physics accessors (`fingertip`, `joint_state`, `scan_contacts`, `actuate`) are kept apart from the
-tasks (`vkbd.env.tasks`: reach and hit, each with its reward and outcome); `step` only orchestrates, as in
-dm_control's reacher. One class serves training (a gymnasium env of batch 1, an SB3 VecEnv of batch N)
+The physics accessors (`fingertip`, `joint_state`, `actuate`) are kept apart from the tasks
+(`vkbd.env.tasks`: reach and hit, each with its reward and outcome) and from the keyboard's press detection
+(`vkbd.env.press`, declared by the layout); `step` only orchestrates, as in dm_control's reacher. One class serves training (a gymnasium env of batch 1, an SB3 VecEnv of batch N)
 and simulation, so what is simulated is exactly what was trained.
 
 Randomness: each slot has its own generator. A stimulus source may give a job its own seed (simulation:
@@ -19,7 +19,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from vkbd.env.curriculum import Curriculum
-from vkbd.env.noise import MotorNoise
+from vkbd.env.noise import HeldNoise, MotorNoise
+from vkbd.env.press import Keypad, PressState
 from vkbd.env.tasks import HitTask, Outcome, ReachTask
 from vkbd.layout.schema import Layout
 from vkbd.model import constants as C
@@ -33,9 +34,6 @@ OBS_SIZES: dict[str, int] = {"v1": 24, "v2": 41}  # v1: the paper's Table 2; v2 
 OBS_SIZE = OBS_SIZES["v2"]
 QVEL_SCALE = 0.1  # joint velocities (rad/s) are multiplied by this in the observation
 HALF_EXTENT_SCALE = 10.0  # target half-extents (m) are multiplied by this in the observation
-# Lift-off rule: after a hit, the arm must touch nothing AND the fingertip sphere must be this far above the
-# keys before another hit can register (docs/decisions.md: a resting fingertip chatters).
-LIFT_OFF_M = 0.005
 
 
 class TaskConfig(BaseModel):
@@ -45,7 +43,7 @@ class TaskConfig(BaseModel):
     stage: Literal[1, 2] = 1
     control_dt_s: float = Field(0.02, gt=0, description="control period: 50 Hz; hits are timed per 2 ms physics step")
     episode_s: float = Field(3.0, gt=0)
-    noise: MotorNoise = MotorNoise()
+    noise: MotorNoise = Field(default_factory=MotorNoise)
     distance_weight: float = 10.0  # stage 1: every step pays -distance_weight * distance (m)
     reach_bonus: float = 1.0  # stage 1, on entering the target sphere
     reward_correct: float = 10.0  # stage 2
@@ -53,6 +51,9 @@ class TaskConfig(BaseModel):
     reward_step: float = Field(-0.1, description="stage 2: paid every control step (the pressure to be fast)")
     ready_height_m: float = Field(0.05, description="the arm starts with the fingertip this far above the keyboard centre")
     reset_noise_deg: float = 5.0
+    reset_spread: float = Field(0.0, ge=0, le=1, description=(
+        "share of phrases that start from a posture drawn uniformly over the joint ranges with motor "
+        "states drawn over their range (training: the agent learns to recover from anywhere)"))
     obs_layout: ObsLayout = "v2"
     # Keyboard geometries drawn per phrase, as (pitch scale, key size scale) pairs relative to the layout:
     # key centres scale by the first, key outlines by the second. ((1, 1),): the layout as it is.
@@ -89,6 +90,7 @@ class Keyboard:
     layout: Layout
     model: mujoco.MjModel
     index: SceneIndex
+    keypad: Keypad  # how a press registers on this geometry
     key_pos: np.ndarray  # key centres on the plane, thorax frame
     reach_pos: np.ndarray  # where the fingertip centre is when the fingertip sphere touches a key centre
     key_centers: np.ndarray  # keyboard frame (m)
@@ -102,11 +104,19 @@ class _EnvState:
     sequence: np.ndarray | None = None  # key indices of the phrase being typed
     pos: int = 0  # index of the current target within the phrase
     steps: int = 0  # control steps in this episode
-    armed: bool = True  # may a new hit register? (lift-off rule)
+    press: PressState = field(default_factory=PressState)  # may a new hit register? (lift-off rule)
     finished: bool = False  # no more phrases (simulation)
     serial: int = -1  # how many phrases this batch had begun before this one (which job a slot types)
     keyboard: int = 0  # index into TypingBatch.keyboards
     extra: dict = field(default_factory=dict)
+
+    @property
+    def armed(self) -> bool:
+        return self.press.armed
+
+    @armed.setter
+    def armed(self, value: bool) -> None:
+        self.press.armed = bool(value)
 
 
 class TypingBatch:
@@ -127,8 +137,7 @@ class TypingBatch:
         self.max_steps = int(round(task.episode_s / task.control_dt_s))
         self.R = layout.rotation()
         self.origin = np.asarray(layout.pose.position_m)
-        self._normal = self.R[:, 2].copy()
-        self._armed_above = float(self.origin @ self._normal) + C.FINGERTIP_RADIUS_M + LIFT_OFF_M
+        self.noise = HeldNoise(n, C.N_JOINTS, task.noise.hold_steps(self.model.opt.timestep))
         self.second_order = self.arm.motor.actuator == "second-order"
         self.filter = ActivationFilter(self.arm.motor, self.model.opt.timestep, self.substeps)
         self.excitation = np.zeros((n, C.N_JOINTS))  # filter state 1 (instant motors: the applied control)
@@ -142,7 +151,8 @@ class TypingBatch:
         centers = layout.centers()
         key_pos = layout.to_thorax(centers)
         reach_pos = key_pos + C.FINGERTIP_RADIUS_M * layout.rotation()[:, 2]
-        return Keyboard(layout, model, SceneIndex.of(model, layout), key_pos, reach_pos, centers,
+        index = SceneIndex.of(model, layout)
+        return Keyboard(layout, model, index, Keypad(layout, index), key_pos, reach_pos, centers,
                         layout.half_extents(), size_scale, pitch_scale)
 
     # ---- physics accessors ----------------------------------------------------------------
@@ -156,72 +166,40 @@ class TypingBatch:
     def keyboard_of(self, i: int) -> Keyboard:
         return self.keyboards[self.state[i].keyboard]
 
-    def scan_contacts(self, d: mujoco.MjData, kb: Keyboard | None = None) -> tuple[bool, int, np.ndarray | None]:
-        """(arm touches the keyboard at all, key index of the deepest arm-key contact or -1, its point)."""
-        n = d.ncon
-        if n == 0:
-            return False, -1, None
-        index = (kb or self.keyboards[0]).index
-        geom = d.contact.geom[:n]
-        arm = index.geom_is_arm[geom]
-        kbg = index.geom_is_keyboard[geom]
-        pair = (arm[:, 0] & kbg[:, 1]) | (arm[:, 1] & kbg[:, 0])
-        if not pair.any():
-            return False, -1, None
-        keys = np.maximum(index.geom_key[geom[:, 0]], index.geom_key[geom[:, 1]])
-        on_key = pair & (keys >= 0)
-        if not on_key.any():
-            return True, -1, None
-        dist = np.where(on_key, d.contact.dist[:n], np.inf)
-        j = int(np.argmin(dist))
-        return True, int(keys[j]), d.contact.pos[j].copy()
-
     def register_contacts(self, i: int, t_s: float) -> Hit | None:
-        """Lift-off rule: a key contact is a hit only if the arm had left the keyboard since the last hit.
-
-        Arm geoms collide with keyboard geoms only, so `ncon == 0` means the arm touches nothing; the
-        contact list is read only when a hit can register.
-        """
+        """After a physics step: the hit the keyboard registers for slot i, if any (its press rule)."""
         s, d = self.state[i], self.datas[i]
-        if not s.armed:
-            if d.ncon == 0:
-                s.armed = self.clear_of_keyboard(d)
-            return None
-        if d.ncon == 0:
-            return None
         kb = self.keyboards[s.keyboard]
-        _, key, point = self.scan_contacts(d, kb)
-        if key < 0:
-            return None  # touching only the surface slab
-        s.armed = False
+        press = kb.keypad.step(s.press, d)
+        if press is None:
+            return None
         target = self.target(i)
-        xy = ((point - self.origin) @ self.R)[:2]
-        dist = np.linalg.norm(kb.key_centers[key] - kb.key_centers[target])
-        return Hit(i, key, target, xy, t_s, bool(dist <= self.tolerance(i) + 1e-9))
-
-    def clear_of_keyboard(self, d: mujoco.MjData) -> bool:
-        """Is the fingertip sphere at least LIFT_OFF_M above the key tops, on the user's side?
-
-        Only from there does a new press count: a mid-air fingertip that went through the keyboard must
-        come back up through it (no hit) before it can type again, as with a real virtual keyboard, which
-        registers keys pressed from the front.
-        """
-        return float(np.dot(d.site_xpos[self.index.fingertip_site], self._normal)) > self._armed_above
+        dist = np.linalg.norm(kb.key_centers[press.key] - kb.key_centers[target])
+        return Hit(i, press.key, target, press.point, t_s, bool(dist <= self.tolerance(i) + 1e-9))
 
     def reset_arm(self, i: int, tries: int = 20) -> None:
-        """Ready pose plus joint noise, motors at rest, redrawn until the arm is clear of the keyboard
+        """Ready pose plus joint noise (or, for a `reset_spread` share of phrases, a posture and motor state
+        drawn over their whole ranges), redrawn until the arm is clear of the keyboard and touches nothing
         (armed): a start in contact would silently swallow the phrase's first hits."""
         d = self.datas[i]
-        model = self.keyboards[self.state[i].keyboard].model
+        kb = self.keyboards[self.state[i].keyboard]
         lo, hi = self.index.joint_range.T
-        self.excitation[i] = 0.0
-        self.activation[i] = 0.0
+        rng = self.rngs[i]
+        spread = self.task.reset_spread > 0 and rng.random() < self.task.reset_spread
+        self.noise.reset(i)
         for attempt in range(tries + 1):
-            mujoco.mj_resetData(model, d)
-            noise = np.radians(self.task.reset_noise_deg) * self.rngs[i].standard_normal(C.N_JOINTS)
-            d.qpos[self.index.joint_qpos] = np.clip(self.q_ready + (noise if attempt < tries else 0.0), lo, hi)
-            mujoco.mj_forward(model, d)
-            self.state[i].armed = not self.scan_contacts(d)[0] and self.clear_of_keyboard(d)
+            mujoco.mj_resetData(kb.model, d)
+            self.excitation[i] = 0.0
+            self.activation[i] = 0.0
+            if spread and attempt < tries:
+                d.qpos[self.index.joint_qpos] = rng.uniform(lo, hi)
+                if self.second_order:
+                    self.excitation[i], self.activation[i] = rng.uniform(-1.0, 1.0, (2, C.N_JOINTS))
+            else:
+                noise = np.radians(self.task.reset_noise_deg) * rng.standard_normal(C.N_JOINTS)
+                d.qpos[self.index.joint_qpos] = np.clip(self.q_ready + (noise if attempt < tries else 0.0), lo, hi)
+            mujoco.mj_forward(kb.model, d)
+            self.state[i].press = PressState(armed=kb.keypad.ready(d))
             if self.state[i].armed:
                 return
 
@@ -229,22 +207,25 @@ class TypingBatch:
         """The activation of every physics step of this control period, (substeps, joints); advances the
         motor state to the period's end (`settle` corrects it when the period is cut short).
 
-        Instant motors: eq. (1) noise once per control period on the torque command, as the paper.
-        Second-order: the noise is drawn on the excitation of every physics step, then filtered.
+        The noise of eq. (1), each draw held for its interval (`MotorNoise.interval_s`), perturbs the
+        torque command (instant motors) or the excitation before the filter (second-order).
         """
-        rng, noise = self.rngs[i], self.task.noise
+        U = self.task.noise.apply(action, self.noise.period(i, self.rngs[i], self.substeps))
         if not self.second_order:
-            u = noise.perturb(action, rng)
-            self.excitation[i] = self.activation[i] = u
-            return np.broadcast_to(u, (self.substeps, C.N_JOINTS))
-        U = noise.perturb(action, rng, (self.substeps, C.N_JOINTS))
+            self._instant_period = U
+            self.excitation[i] = self.activation[i] = U[-1]
+            return U
         self._period = (self.excitation[i].copy(), self.activation[i].copy(), U)
         acts, self.excitation[i], self.activation[i] = self.filter.trajectory(*self._period)
         return acts
 
     def settle(self, i: int, physics_steps: int) -> None:
-        """The motor state after only `physics_steps` of the period (a hit ended the episode there)."""
-        if self.second_order:
+        """The motor state after only `physics_steps` of the period (a hit ended the episode there); the
+        next movement starts with a fresh noise draw."""
+        self.noise.cut(i)
+        if not self.second_order:
+            self.excitation[i] = self.activation[i] = self._instant_period[physics_steps - 1]
+        else:
             self.excitation[i], self.activation[i] = self.filter.state_after(physics_steps, *self._period)
 
     # ---- task -------------------------------------------------------------------------------
@@ -352,10 +333,11 @@ class TypingBatch:
         acts = self.actuate(i, action)
         hit: Hit | None = None
         sub = 0
+        contacts_only = not self.keyboards[s.keyboard].keypad.fingertip  # the paper's rule reads contacts
         for sub in range(self.substeps):
             d.ctrl[:] = acts[sub]
             mujoco.mj_step(model, d)
-            if d.ncon == 0 and s.armed:  # fast path: nothing touches anything, nothing to re-arm
+            if contacts_only and d.ncon == 0 and s.armed:  # fast path: nothing touches, nothing to re-arm
                 continue
             h = self.register_contacts(i, (s.steps * self.substeps + sub + 1) * dt)
             if h is not None and hit is None:

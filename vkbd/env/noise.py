@@ -1,7 +1,9 @@
 """Motor noise of eq. (1): a = clip(mu * a_hat + eps, -1, 1), mu ~ N(1, sd_signal), eps ~ N(0, sd_const).
 
-With instant motors (the paper) it perturbs the torque command; with muscle-like activation it perturbs
-the neural excitation before the filter, drawn once per control step (van Beers et al. 2004).
+A white-noise sd has no meaning without the interval it is drawn for, so the noise states it: each draw of
+(mu, eps) is held for `interval_s` and then redrawn. The default is the model its sds come from: sim-mpc
+(Klar et al. 2023) draws 0.103 / 0.185 once per 40 ms control step on the excitation of the same 30 / 40 ms
+second-order activation (docs/arm-model.md). The paper's instant motors draw once per control step.
 """
 
 from __future__ import annotations
@@ -9,23 +11,81 @@ from __future__ import annotations
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
+# What a policy that recorded no interval was trained with: a draw every physics step (second-order
+# motors), or once per control period (instant motors).
+LEGACY_SECOND_ORDER_INTERVAL_S = 0.002
+SIM_MPC_INTERVAL_S = 0.040
+
 
 class MotorNoise(BaseModel):
-    """Defaults: the instant motors' values (docs/environment.md); `for_actuator` gives each model's."""
+    """Defaults: the second-order motors' noise (what ships); `for_actuator` gives each motor model's."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
-    signal_sd: float = Field(0.1, ge=0, description="sd of the multiplicative (signal-dependent) factor mu around 1")
-    constant_sd: float = Field(0.02, ge=0, description="sd of the additive (constant) term eps")
+    signal_sd: float = Field(0.103, ge=0, description="sd of the multiplicative (signal-dependent) factor mu around 1")
+    constant_sd: float = Field(0.185, ge=0, description="sd of the additive (constant) term eps")
+    interval_s: float = Field(SIM_MPC_INTERVAL_S, gt=0, description="each draw is held this long, then redrawn")
 
     def perturb(self, a_hat: np.ndarray, rng: np.random.Generator, shape: tuple[int, ...] | None = None) -> np.ndarray:
-        """Perturbed copies of `a_hat`, of `shape` (default its own; a_hat broadcasts to it)."""
+        """Perturbed copies of `a_hat`, of `shape` (default its own; a_hat broadcasts to it), one draw each."""
         shape = np.shape(a_hat) if shape is None else shape
-        z = rng.standard_normal((2,) + tuple(shape))
+        return self.apply(a_hat, rng.standard_normal((2,) + tuple(shape)))
+
+    def apply(self, a_hat: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """`a_hat` perturbed by the standard-normal pair z = (z_mu, z_eps) (leading axis 2)."""
         return np.clip((1.0 + self.signal_sd * z[0]) * a_hat + self.constant_sd * z[1], -1.0, 1.0)
 
+    def hold_steps(self, physics_dt_s: float) -> int:
+        """The interval in physics steps (at least one)."""
+        return max(1, int(round(self.interval_s / physics_dt_s)))
+
     @classmethod
-    def for_actuator(cls, actuator: str) -> "MotorNoise":
-        """Instant motors: the values the paper-style policies were trained with. Second-order activation:
-        Fischer et al. (2021) after van Beers et al. (2004), 0.103 signal-dependent and 0.185 constant on
-        the normalised control (docs/arm-model.md)."""
-        return cls() if actuator == "instant" else cls(signal_sd=0.103, constant_sd=0.185)
+    def for_actuator(cls, actuator: str, control_dt_s: float = 0.02) -> "MotorNoise":
+        """Instant motors: the values the paper-style policies were trained with, once per control step.
+        Second-order activation: Fischer et al. (2021) after van Beers et al. (2004), 0.103 signal-dependent
+        and 0.185 constant on the normalised excitation, held 40 ms as in sim-mpc (docs/arm-model.md)."""
+        if actuator == "instant":
+            return cls(signal_sd=0.1, constant_sd=0.02, interval_s=control_dt_s)
+        return cls()
+
+    @classmethod
+    def recorded(cls, fields: dict, actuator: str, control_dt_s: float) -> "MotorNoise":
+        """The noise a policy's metadata records; without an interval, the one it was trained with."""
+        fields = dict(fields)
+        if "interval_s" not in fields:
+            fields["interval_s"] = control_dt_s if actuator == "instant" else LEGACY_SECOND_ORDER_INTERVAL_S
+        return cls(**fields)
+
+
+class HeldNoise:
+    """Per-slot noise draws held over `hold` physics steps, across control periods.
+
+    `period(i, rng, K)` gives the standard-normal pairs of the K physics steps of slot i's next control
+    period, shape (2, K, joints), drawing only what is due; a period cut short (`cut(i)`, a hit ended the
+    episode) makes the next movement start with a fresh draw. With hold = 1 it draws (2, K, joints) at
+    once, and with hold = K once per period, as the two legacy noise models did.
+    """
+
+    def __init__(self, n: int, joints: int, hold: int):
+        self.hold = hold
+        self.z = np.zeros((n, 2, joints))
+        self.left = np.zeros(n, dtype=np.int64)  # physics steps the current draw still holds
+
+    def reset(self, i: int) -> None:
+        self.left[i] = 0
+
+    def cut(self, i: int) -> None:
+        self.left[i] = 0
+
+    def period(self, i: int, rng: np.random.Generator, K: int) -> np.ndarray:
+        left0, hold = int(self.left[i]), self.hold
+        k = np.arange(K)
+        which = np.where(k < left0, 0, 1 + (k - left0) // hold)  # 0: the held draw, j: the j-th new one
+        n_new = int(which[-1])
+        if n_new:
+            draws = np.concatenate([self.z[i][:, None], rng.standard_normal((2, n_new, self.z.shape[2]))], axis=1)
+        else:
+            draws = self.z[i][:, None]
+        z = draws[:, which]
+        self.z[i] = draws[:, n_new]
+        self.left[i] = left0 - K if n_new == 0 else hold - ((K - 1 - left0) % hold) - 1
+        return z

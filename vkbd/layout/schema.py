@@ -37,6 +37,22 @@ class Pose(BaseModel):
                             description="rotation about the lateral axis; positive tilts the surface towards the user")
 
 
+class PressRule(BaseModel):
+    """How the keyboard detects a key press (docs/layouts.md#key-presses). Defaults: what typical VR
+    keyboards do; `{"bodies": "arm", "zone": "key"}` is the paper's rule."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+    bodies: Literal["fingertip", "arm"] = Field("fingertip", description=(
+        "fingertip: only the index fingertip presses (a tracked-finger VR keyboard); arm: any arm body "
+        "touching a drawn key presses it (the paper)"))
+    point: Literal["crossing", "lowest"] = Field("crossing", description=(
+        "fingertip presses: where the press lands, where the fingertip first reaches the key plane "
+        "(crossing) or at the lowest point of the tap (lowest), registered when the fingertip turns back"))
+    zone: Literal["cell", "key"] = Field("cell", description=(
+        "fingertip presses: a press belongs to the nearest key if it lies on the drawn key (key) or within "
+        "its cell, the outline grown by half the gap to its nearest neighbour (cell)"))
+
+
 class Key(BaseModel):
     """One key: the character it types, where its centre is, and its outline."""
 
@@ -152,6 +168,7 @@ class Layout(BaseModel):
     pose: Pose
     rows: RowBlock | None = Field(None, description="compact form: rows of same-shaped keys, expanded into `keys`")
     keys: list[Key] = Field(default_factory=list)
+    press: PressRule = Field(default_factory=PressRule, description="how a key press is detected")
 
     @model_validator(mode="before")
     @classmethod
@@ -216,6 +233,10 @@ class Layout(BaseModel):
         For keys of one size and shape this is the nearest key centre (the paper's rule); unlike it, a
         touch on the end of the wide space bar is a space, not the letter whose centre is nearer.
         """
+        return self.nearest_key(xy)[0]
+
+    def nearest_key(self, xy) -> tuple[np.ndarray, np.ndarray]:
+        """(`key_at`, the signed distance (m) from each point to that key's outline: < 0 inside)."""
         if not hasattr(self, "_edges"):
             normals, offsets = [], []
             for k in self.keys:
@@ -235,7 +256,22 @@ class Layout(BaseModel):
         p = np.asarray(xy, dtype=float)[..., :2]
         signed = np.einsum("kmd,...d->...km", N, p) - O  # >0 outside that edge
         dist = np.max(signed, axis=-1)  # signed distance to each convex key (exact inside and along edges)
-        return np.argmin(dist, axis=-1)
+        k = np.argmin(dist, axis=-1)
+        return k, np.take_along_axis(dist, np.expand_dims(k, -1), -1)[..., 0]
+
+    def cell_margin(self) -> float:
+        """Half the gap between the outlines of the two closest keys, along the line joining their
+        centres: how far a key's cell reaches beyond its drawn outline (PressRule.zone = 'cell')."""
+        c = self.centers()
+        if len(c) < 2:
+            return 0.0
+        d = np.sqrt(((c[:, None] - c[None]) ** 2).sum(-1))
+        d[np.diag_indices_from(d)] = np.inf
+        i, j = np.unravel_index(np.argmin(d), d.shape)
+        u = (c[j] - c[i]) / d[i, j]
+        reach_i = float(((self.keys[i].outline() - c[i]) @ u).max())
+        reach_j = float(((self.keys[j].outline() - c[j]) @ -u).max())
+        return max(0.0, float(d[i, j]) - reach_i - reach_j) / 2.0
 
     def min_center_distance(self) -> float:
         c = self.centers()
@@ -255,7 +291,7 @@ class Layout(BaseModel):
             size = tuple(s * size_scale for s in k.size_m) if isinstance(k.size_m, tuple) else k.size_m * size_scale
             keys.append(k.model_copy(update=dict(x=k.x * pitch_scale, y=k.y * pitch_scale, size_m=size)))
         pose = self.pose.model_copy(update=pose_changes)
-        return Layout(name=self.name, description=self.description, pose=pose, keys=keys)
+        return Layout(name=self.name, description=self.description, pose=pose, keys=keys, press=self.press)
 
     def half_extents(self) -> np.ndarray:
         """(n_keys, 2) half the width and height of each key's outline along the keyboard axes (m)."""
@@ -272,7 +308,8 @@ def mirror_layout(layout: Layout) -> Layout:
     px, py, pz = layout.pose.position_m
     keys = [k.model_copy(update=dict(x=-k.x)) for k in layout.keys]
     return Layout(name=f"{layout.name}-mirrored", description=layout.description,
-                  pose=layout.pose.model_copy(update=dict(position_m=(px, -py, pz))), keys=keys)
+                  pose=layout.pose.model_copy(update=dict(position_m=(px, -py, pz))), keys=keys,
+                  press=layout.press)
 
 
 def mirror_keyboard_xy(xy) -> np.ndarray:

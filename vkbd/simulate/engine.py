@@ -61,7 +61,8 @@ def _fixed_curriculum(tolerance: float) -> Curriculum:
 def policy_task(policy: LoadedPolicy) -> TaskConfig:
     """The stage-2 task a policy was trained for: its noise, control period, observation layout, rewards."""
     meta = policy.metadata
-    return TaskConfig(stage=2, noise=MotorNoise(**meta.get("noise", {})), control_dt_s=meta.get("control_dt_s", 0.02),
+    return TaskConfig(stage=2, noise=MotorNoise.recorded(meta.get("noise", {}), policy.arm().motor.actuator, meta.get("control_dt_s", 0.02)),
+                      control_dt_s=meta.get("control_dt_s", 0.02),
                       obs_layout=policy.obs_layout, **meta.get("task", {}))
 
 

@@ -61,6 +61,10 @@ def train_command(
     gamma: Optional[float] = typer.Option(None, "--gamma", help="discount factor in (0, 1) (default 0.99)"),
     noise_signal: Optional[float] = typer.Option(None, "--noise-signal", help="sd of the signal-dependent motor noise (default: the motor model's)"),
     noise_constant: Optional[float] = typer.Option(None, "--noise-constant", help="sd of the constant motor noise (default: the motor model's)"),
+    noise_interval: Optional[float] = typer.Option(None, "--noise-interval", help="seconds each motor-noise draw is held (default: the motor model's)"),
+    reset_spread: Optional[float] = typer.Option(None, "--reset-spread", help="share of phrases starting from a random posture and motor state (default 0.5)"),
+    hidden: Optional[str] = typer.Option(None, "--hidden", help="hidden layer widths of actor and critics, e.g. 128,128 (default 256,256)"),
+    batch_size: Optional[int] = typer.Option(None, "--batch-size", help="SAC minibatch size (default 256)"),
     reward_step: Optional[float] = typer.Option(None, "--reward-step", help="stage-2 reward paid every control step (default -0.1)"),
     ent_coef: Optional[float] = typer.Option(None, "--ent-coef", help="initial entropy coefficient, auto-tuned from there (default 0.1)"),
     critic_warmup: Optional[int] = typer.Option(None, "--critic-warmup", help="stage-2 env steps with the actor frozen while the critics learn (default 20000)"),
@@ -78,11 +82,22 @@ def train_command(
         raise VkbdError(f"--motor: expected instant or second-order, got {motor!r}")
     for name, value in (("--steps", steps), ("--n-envs", n_envs), ("--threads", threads),
                         ("--gradient-steps", gradient_steps), ("--checkpoint-every", checkpoint_every),
-                        ("--learning-rate", learning_rate), ("--ent-coef", ent_coef)):
+                        ("--learning-rate", learning_rate), ("--ent-coef", ent_coef),
+                        ("--noise-interval", noise_interval), ("--batch-size", batch_size)):
         _positive(name, value)
     for name, value in (("--noise-signal", noise_signal), ("--noise-constant", noise_constant),
                         ("--critic-warmup", critic_warmup)):
         _positive(name, value, allow_zero=True)
+    if reset_spread is not None and not 0 <= reset_spread <= 1:
+        raise VkbdError(f"--reset-spread must lie in [0, 1], got {reset_spread}")
+    widths = None
+    if hidden is not None:
+        try:
+            widths = [int(w) for w in hidden.split(",")]
+        except ValueError:
+            widths = []
+        if len(widths) != 2 or min(widths) <= 0:
+            raise VkbdError(f"--hidden: expected two positive widths such as 128,128, got {hidden!r}")
     if gamma is not None and not 0 < gamma < 1:
         raise VkbdError(f"--gamma must lie in (0, 1), got {gamma}")
     if corpus is not None and not corpus.is_file():
@@ -105,13 +120,14 @@ def train_command(
 
     run_dir = out or Path("runs") / (condition or "mid-air")
     noise = None
-    if noise_signal is not None or noise_constant is not None:
+    if noise_signal is not None or noise_constant is not None or noise_interval is not None:
         from vkbd.env.noise import MotorNoise
         from vkbd.model.actuator import MotorModel
 
         base_noise = MotorNoise.for_actuator(motor or MotorModel().actuator)
         noise = {"signal_sd": base_noise.signal_sd if noise_signal is None else noise_signal,
-                 "constant_sd": base_noise.constant_sd if noise_constant is None else noise_constant}
+                 "constant_sd": base_noise.constant_sd if noise_constant is None else noise_constant,
+                 "interval_s": base_noise.interval_s if noise_interval is None else noise_interval}
     arm = None
     if motor is not None:
         from vkbd.model.arm import ArmConfig
@@ -125,7 +141,8 @@ def train_command(
         "seed": seed, "arm": arm, "noise": noise, "reward_step": reward_step, "n_envs": n_envs,
         "gradient_steps": gradient_steps, "learning_rate": learning_rate, "gamma": gamma,
         "ent_coef_init": ent_coef, "critic_warmup_steps": critic_warmup, "torch_threads": threads,
-        "checkpoint_every_s": checkpoint_every,
+        "checkpoint_every_s": checkpoint_every, "reset_spread": reset_spread, "hidden": widths,
+        "batch_size": batch_size,
     }
     with RunLock(run_dir):
         if resume:

@@ -62,6 +62,8 @@ class TrainConfig(BaseModel):
     arm: ArmConfig = ArmConfig()
     noise: MotorNoise | None = None  # None: the actuator's own (MotorNoise.for_actuator)
     reward_step: float = -0.1
+    # share of phrases that start anywhere in the joint ranges, motors anywhere in theirs (docs/training.md)
+    reset_spread: float = Field(0.5, ge=0, le=1)
     obs_layout: ObsLayout = "v2"
     # keyboard geometry per phrase: (pitch, key size) scales of the layout (docs/training.md)
     keyboard_scales: tuple[tuple[float, float], ...] = TRAINING_KEYBOARDS
@@ -87,11 +89,12 @@ class TrainConfig(BaseModel):
     snapshot_window: int = Field(200, gt=0)  # episodes behind a best-policy snapshot's success rate
 
     def noise_model(self) -> MotorNoise:
-        return self.noise or MotorNoise.for_actuator(self.arm.motor.actuator)
+        return self.noise or MotorNoise.for_actuator(self.arm.motor.actuator, control_dt_s=0.02)
 
     def task(self, stage: int) -> TaskConfig:
         return TaskConfig(stage=stage, noise=self.noise_model(), reward_step=self.reward_step,
-                          obs_layout=self.obs_layout, keyboard_scales=self.keyboard_scales)
+                          obs_layout=self.obs_layout, keyboard_scales=self.keyboard_scales,
+                          reset_spread=self.reset_spread)
 
 
 # ---- the one SB3 extension: a target critic bounded by the largest return --------------------------

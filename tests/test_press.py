@@ -1,0 +1,146 @@
+"""Key presses as the keyboard declares them (vkbd.env.press): fingertip or any arm body, crossing or
+lowest point, drawn key or cell; and where a phrase may start (resets)."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from vkbd.env.core import TaskConfig
+from vkbd.env.noise import MotorNoise
+from vkbd.env.typing_env import make_batch
+from vkbd.errors import VkbdError
+from vkbd.layout import default_layout
+from vkbd.layout.io import parse_layout
+from vkbd.layout.schema import PressRule
+from vkbd.model.ik import READY_SEED_DEG, solve_fingertip
+
+QUIET = TaskConfig(stage=2, noise=MotorNoise(signal_sd=0.0, constant_sd=0.0))
+PAPER = PressRule(bodies="arm", zone="key")
+
+
+def _batch(rule: PressRule | None = None, condition="mid-air", task=QUIET):
+    lay = default_layout()
+    if rule is not None:
+        lay = lay.model_copy(update={"press": rule})
+    b = make_batch(lay, condition, 1, task, seed=0)
+    b.begin_phrase(0)
+    return b, lay
+
+
+def _place(b, xyz):
+    q, err = solve_fingertip(b.model, b.index, b.layout.to_thorax(xyz), np.radians(READY_SEED_DEG))
+    assert err < 1e-3
+    d = b.datas[0]
+    d.qpos[b.index.joint_qpos] = q
+    d.qvel[:] = 0
+    mujoco.mj_forward(b.model, d)
+    return b.register_contacts(0, 0.0)
+
+
+def _gap_between(lay, a, b):
+    """A point on the line between two neighbouring keys' centres, in the gap between their outlines."""
+    ka, kb = lay.key(a), lay.key(b)
+    return 0.5 * (np.array(ka.center) + np.array(kb.center))
+
+
+def test_default_press_rule_is_a_vr_keyboards():
+    assert default_layout().press == PressRule(bodies="fingertip", point="crossing", zone="cell")
+
+
+@pytest.mark.parametrize("rule", [None, PAPER], ids=["fingertip", "paper"])
+def test_a_press_needs_a_lift_off_before_the_next(rule):
+    b, lay = _batch(rule)
+    g, h = lay.key("g"), lay.key("h")
+    assert _place(b, [g.x, g.y, 0.03]) is None and b.state[0].armed
+    hit = _place(b, [g.x, g.y, 0.002])
+    assert hit is not None and lay.keys[hit.key].label == "g"
+    assert _place(b, [h.x, h.y, 0.002]) is None  # slid over without lifting: no second press
+    assert _place(b, [h.x, h.y, 0.008]) is None and not b.state[0].armed  # 3 mm up: not lifted off yet
+    assert _place(b, [h.x, h.y, 0.03]) is None and b.state[0].armed
+    hit = _place(b, [h.x, h.y, 0.002])
+    assert hit is not None and lay.keys[hit.key].label == "h"
+
+
+def test_a_fingertip_press_lands_where_the_fingertip_crosses_the_plane():
+    b, lay = _batch()
+    g = lay.key("g")
+    _place(b, [g.x, g.y, 0.03])
+    hit = _place(b, [g.x + 0.004, g.y - 0.003, 0.004])
+    assert hit is not None and hit.xy == pytest.approx([g.x + 0.004, g.y - 0.003], abs=1e-3)
+
+
+def test_a_press_in_the_gap_belongs_to_the_nearest_cell_but_to_no_drawn_key():
+    lay = default_layout()
+    gap = _gap_between(lay, "g", "h")
+    assert lay.nearest_key(gap)[1] > 0  # outside both drawn outlines
+    assert 0 < lay.cell_margin() < lay.min_center_distance() / 2
+    point = gap + np.array([-0.0005, 0.0])  # a little nearer 'g'
+    b, _ = _batch()
+    _place(b, [*point, 0.03])
+    hit = _place(b, [*point, 0.004])
+    assert hit is not None and lay.keys[hit.key].label == "g"
+    b, _ = _batch(PressRule(zone="key"))
+    _place(b, [*point, 0.03])
+    assert _place(b, [*point, 0.004]) is None and not b.state[0].armed  # types nothing, yet needs a lift-off
+
+
+def test_a_lowest_point_press_waits_for_the_fingertip_to_turn():
+    b, lay = _batch(PressRule(point="lowest"))
+    g = lay.key("g")
+    _place(b, [g.x, g.y, 0.03])
+    assert _place(b, [g.x, g.y, 0.004]) is None  # reached the plane, still going down
+    assert _place(b, [g.x + 0.003, g.y, -0.01]) is None  # deeper (mid-air: through the key)
+    hit = _place(b, [g.x + 0.006, g.y, -0.005])  # on the way back
+    assert hit is not None and hit.xy == pytest.approx([g.x + 0.003, g.y], abs=1e-3)
+
+
+def _posture_with_the_hand_on_a_key_and_the_fingertip_clear(b):
+    """Search postures until an arm body other than the fingertip touches a key while the fingertip is
+    clear above the keys."""
+    rng = np.random.default_rng(1)
+    d, kp = b.datas[0], b.keyboard_of(0).keypad
+    fingertip = mujoco.mj_name2id(b.model, mujoco.mjtObj.mjOBJ_GEOM, "fingertip")
+    lo, hi = b.index.joint_range.T
+    for _ in range(5000):
+        d.qpos[b.index.joint_qpos] = rng.uniform(lo, hi)
+        d.qvel[:] = 0
+        mujoco.mj_forward(b.model, d)
+        geoms = d.contact.geom[:d.ncon]
+        on_key = [g for g in geoms if (b.index.geom_key[g] >= 0).any() and fingertip not in g]
+        if on_key and kp.fingertip_clear(d):
+            return
+    pytest.fail("no such posture found")
+
+
+def test_only_the_fingertip_presses_by_default():
+    """The hand or forearm on a key while the fingertip is above the keys: the paper's rule registers a
+    press, a fingertip keyboard does not."""
+    for rule, presses in ((None, False), (PAPER, True)):
+        b, _ = _batch(rule)
+        _posture_with_the_hand_on_a_key_and_the_fingertip_clear(b)
+        b.state[0].armed = True
+        assert (b.register_contacts(0, 0.0) is not None) == presses
+
+
+def test_layout_press_rule_is_validated_with_a_message():
+    lay = default_layout().model_dump(mode="json")
+    lay["press"] = {"bodies": "wrist"}
+    with pytest.raises(VkbdError) as info:
+        parse_layout(lay, "bad.json")
+    assert "press.bodies" in str(info.value) and "fingertip" in str(info.value)
+
+
+@pytest.mark.parametrize("condition", ["mid-air", "surface"])
+def test_spread_resets_start_anywhere_but_never_in_contact(condition):
+    task = QUIET.model_copy(update={"reset_spread": 1.0})
+    b, lay = _batch(condition=condition, task=task)
+    postures = []
+    for _ in range(60):
+        b.reset_arm(0)
+        d = b.datas[0]
+        assert b.state[0].armed and not b.keyboard_of(0).keypad.touching(d)
+        postures.append(d.qpos[b.index.joint_qpos].copy())
+    spread = np.ptp(np.array(postures), axis=0)
+    lo, hi = b.index.joint_range.T
+    assert np.all(spread > 0.5 * (hi - lo))  # far beyond the ready pose's few degrees
+    assert np.abs(b.activation[0]).max() > 0.1  # the motors start somewhere in their range too
