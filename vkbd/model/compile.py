@@ -24,7 +24,7 @@ CONDITIONS: tuple[str, ...] = ("mid-air", "surface")
 
 KEY_THICKNESS_M = 0.003  # keys span z in [-thickness, 0] of the keyboard frame: the top face is the plane
 SURFACE_THICKNESS_M = 0.02
-SURFACE_MARGIN_M = 0.06
+SURFACE_MARGIN_M = 0.25  # the desk reaches well beyond the keys: a hand cannot slip off its edge and under it
 MIDAIR_SOLREF = (-0.1, -0.01)  # direct stiffness (N/m) and damping (N s/m): no noticeable force
 MIDAIR_SOLIMP = (0.0001, 0.0001, 0.001, 0.5, 2.0)
 

@@ -63,7 +63,7 @@ def train_command(
     noise_constant: Optional[float] = typer.Option(None, "--noise-constant", help="sd of the constant motor noise (default: the motor model's)"),
     noise_interval: Optional[float] = typer.Option(None, "--noise-interval", help="seconds each motor-noise draw is held (default: the motor model's)"),
     reset_spread: Optional[float] = typer.Option(None, "--reset-spread", help="share of phrases starting from a random posture and motor state (default 0.5)"),
-    hidden: Optional[str] = typer.Option(None, "--hidden", help="hidden layer widths of actor and critics, e.g. 128,128 (default 256,256)"),
+    hidden: Optional[str] = typer.Option(None, "--hidden", help="hidden layer widths of actor and critics, e.g. 128,128 (default 128,128)"),
     batch_size: Optional[int] = typer.Option(None, "--batch-size", help="SAC minibatch size (default 256)"),
     reward_step: Optional[float] = typer.Option(None, "--reward-step", help="stage-2 reward paid every control step (default -0.1)"),
     ent_coef: Optional[float] = typer.Option(None, "--ent-coef", help="initial entropy coefficient, auto-tuned from there (default 0.1)"),

@@ -79,7 +79,7 @@ class TrainConfig(BaseModel):
     # SB3's default initial entropy coefficient of 1.0 pays so much entropy per step that the agent avoids
     # ending episodes; auto-tuned from here.
     ent_coef_init: float = Field(0.1, gt=0)
-    hidden: tuple[int, int] = (256, 256)
+    hidden: tuple[int, int] = (128, 128)  # as sample-efficient as 256 x 256 in stage 1, 1.8x cheaper updates (docs/decisions.md)
     checkpoint_every_s: float = Field(300.0, gt=0)
     log_every_steps: int = Field(5_000, gt=0)
     torch_threads: int = Field(1, gt=0)

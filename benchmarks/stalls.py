@@ -1,0 +1,112 @@
+"""Why hands stall: the state of the arm at every character that timed out (no press within the episode).
+
+    python benchmarks/stalls.py [--policies DIR] [--phrases FILE] [--limit 60] [--hands 2] [--seed 13]
+
+Runs DIR/mid-air and DIR/surface (default: the shipped policies) on the same phrases (lower-cased, the
+MacKenzie & Soukoreff set when ../shared has it) and, for each character that timed out, records at the
+moment of the timeout: armed (may a press register), fingertip height above the keys, whether any arm
+body touches the keyboard, joints within 2 degrees of a limit, activations beyond 0.95 of the peak, the
+fingertip's distance to the target, and the key typed before. Prints one summary per condition; the
+last line per condition is `stalled_chars=... stalled_phrases=...`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from vkbd.env.core import TypingBatch
+from vkbd.layout import default_layout
+from vkbd.model import constants as C
+from vkbd.paths import shipped_policy_dir
+from vkbd.policy.io import load_policy
+from vkbd.simulate.engine import run_batches
+from vkbd.simulate.hands import LEFT, RIGHT, assign_hands
+from vkbd.simulate.phrases import BUILTIN_PHRASES, read_phrases
+
+SHARED = Path(__file__).resolve().parents[2] / "shared" / "phrases" / "mackenzie-soukoreff-500.txt"
+LIMIT_MARGIN_RAD = np.radians(2.0)
+
+
+def instrument(records: list) -> None:
+    """Record the arm's state whenever an episode ends without a press."""
+    original = TypingBatch._end_episode
+
+    def recording(self, i, out, hit, info):
+        if hit is None and self.task.stage == 2:
+            s, d = self.state[i], self.datas[i]
+            kb = self.keyboards[s.keyboard]
+            q = d.qpos[self.index.joint_qpos]
+            lo, hi = self.index.joint_range.T
+            tip = self.fingertip(i)
+            records.append(dict(
+                batch=id(self), serial=s.serial, pos=s.pos, armed=bool(s.armed),
+                height_mm=1000 * (float(tip @ kb.keypad.normal) - kb.keypad.touch_at),
+                touching=kb.keypad.touching(d),
+                at_limit=int(np.sum((q - lo < LIMIT_MARGIN_RAD) | (hi - q < LIMIT_MARGIN_RAD))),
+                saturated=int(np.sum(np.abs(self.activation[i]) > 0.95)),
+                distance_mm=1000 * float(np.linalg.norm(kb.reach_pos[self.target(i)] - tip)),
+                previous=self.layout.keys[int(s.sequence[s.pos - 1])].label if s.pos > 0 else "(start)"))
+        return original(self, i, out, hit, info)
+
+    TypingBatch._end_episode = recording
+
+
+def measure(condition: str, phrases: list[str], hands: int, seed: int, policies: Path | None) -> None:
+    layout = default_layout()
+    policy = load_policy((policies / condition) if policies else shipped_policy_dir(condition), condition)
+    index = {k.label: i for i, k in enumerate(layout.keys)}
+    jobs = {RIGHT: [], LEFT: []}
+    for p in phrases:
+        labels = [layout.label_of(c) for c in p]
+        side = assign_hands(labels, layout, hands)
+        for hand in (RIGHT, LEFT):
+            keys = [index[lab] for lab, h in zip(labels, side) if h == hand]
+            if keys:
+                jobs[hand].append(np.array(keys))
+    records: list = []
+    instrument(records)
+    run_batches(layout, condition, policy, jobs, seed)
+    n_chars = sum(len(j) for js in jobs.values() for j in js)
+    n_jobs = sum(len(js) for js in jobs.values())
+    stalled_jobs = {(r["batch"], r["serial"]) for r in records}
+    print(f"== {condition} ({policy.name}): {len(records)} of {n_chars} characters timed out, "
+          f"in {len(stalled_jobs)} of {n_jobs} per-hand jobs")
+    if records:
+        def mean(k):
+            return float(np.mean([r[k] for r in records]))
+        print(f"   armed {mean('armed'):.0%}  touching {mean('touching'):.0%}  fingertip height "
+              f"{np.median([r['height_mm'] for r in records]):.0f} mm (median)  joints at a limit "
+              f"{mean('at_limit'):.1f} of {C.N_JOINTS}  saturated activations {mean('saturated'):.1f}  "
+              f"distance to target {np.median([r['distance_mm'] for r in records]):.0f} mm (median)")
+        first = {}
+        for r in records:
+            k = (r["batch"], r["serial"])
+            if k not in first or r["pos"] < first[k]["pos"]:
+                first[k] = r
+        prev = Counter(r["previous"] for r in first.values())
+        print("   key before the first stall of a job: " + ", ".join(f"{k} {v}" for k, v in prev.most_common(6)))
+    print(f"stalled_chars={len(records)}/{n_chars} stalled_jobs={len(stalled_jobs)}/{n_jobs}")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--policies", type=Path, default=None, help="directory with mid-air/ and surface/ policies")
+    p.add_argument("--phrases", type=Path, default=SHARED if SHARED.is_file() else BUILTIN_PHRASES)
+    p.add_argument("--limit", type=int, default=60)
+    p.add_argument("--hands", type=int, default=2)
+    p.add_argument("--seed", type=int, default=13)
+    p.add_argument("--condition", choices=("mid-air", "surface", "both"), default="both")
+    args = p.parse_args()
+    phrases, _, _ = read_phrases(args.phrases, default_layout(), lowercase=True, skip_unsupported=True)
+    phrases = phrases[:args.limit]
+    print(f"{len(phrases)} phrases of {args.phrases.name}, hands={args.hands}, seed {args.seed}")
+    for condition in (("mid-air", "surface") if args.condition == "both" else (args.condition,)):
+        measure(condition, phrases, args.hands, args.seed, args.policies)
+
+
+if __name__ == "__main__":
+    main()
