@@ -1,25 +1,28 @@
-"""Fitts' law, which the model never trained on: reciprocal tapping between two round targets.
+"""Fitts' law, which the typing model never trained on: reciprocal tapping between two round targets.
 
-    python benchmarks/fitts.py [--policy policies/mid-air] [--condition mid-air] [--arms 16] [--taps 21]
+    python benchmarks/fitts.py [--policy DIR] [--condition mid-air] [--arms 16] [--taps 21]
 
 For each width W (15, 25, 35 mm) and distance D (50, 100, 150, 200 mm) on the study keyboard's plane, a
-layout holds two round keys of diameter W, D apart (and a space bar far away, which every layout needs).
-The policy taps them alternately, `--taps` times per arm; the movement time of a tap is the time from
-the previous hit to this one. Prints each condition's mean movement time of correct taps and error rate,
-then the least-squares fit over the conditions, MT = a + b * ID with ID = log2(D / W + 1), as
-`R2=... a=...ms b=...ms/bit`.
+layout holds two round keys of diameter W, D apart (vkbd.env.pointing.two_targets, as the pointing lab
+trains on). The policy (a typing policy or one of `vkbd train --lab`) taps them alternately, `--taps`
+times per arm; the movement time of a tap is the time from the previous hit to this one. Prints each
+condition's mean movement time of correct taps and error rate, the error rate per W, the fingertip's
+mean peak speed and the share of single-peaked speed profiles, then the least-squares fit over the
+conditions, MT = a + b * ID with ID = log2(D / W + 1), as the last line: `R2=... a=...ms b=...ms/bit`.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
 
+from keystroke_phases import single_peaked
+from vkbd.env.pointing import two_targets
 from vkbd.layout import default_layout
-from vkbd.layout.schema import Layout
 from vkbd.paths import shipped_policy_dir
 from vkbd.policy.io import load_policy
 from vkbd.simulate.engine import run_batches
@@ -27,27 +30,30 @@ from vkbd.simulate.hands import LEFT, RIGHT
 
 WIDTHS_MM = (15.0, 25.0, 35.0)
 DISTANCES_MM = (50.0, 100.0, 150.0, 200.0)
+CONTROL_DT_S = 0.02
 
 
-def two_targets(base: Layout, width_m: float, distance_m: float) -> Layout:
-    keys = [dict(label="a", x=-distance_m / 2, y=0.0, shape="circle", size_m=width_m),
-            dict(label="b", x=distance_m / 2, y=0.0, shape="circle", size_m=width_m),
-            dict(label="space", x=0.0, y=-0.15, shape="rectangle", size_m=(0.06, 0.018))]
-    return Layout(name=f"fitts-w{width_m * 1000:.0f}-d{distance_m * 1000:.0f}", pose=base.pose, keys=keys)
-
-
-def tap(policy, condition: str, layout: Layout, arms: int, taps: int, seed: int) -> tuple[list[float], int, int]:
+def tap(policy, condition: str, layout, arms: int, taps: int, seed: int):
+    """(movement times of correct taps, errors, taps judged, peak speeds, single-peaked flags)."""
     seq = np.array([i % 2 for i in range(taps)])  # a b a b ...
-    episodes = run_batches(layout, condition, policy, {RIGHT: [seq] * arms, LEFT: []}, seed)[RIGHT]
-    times, errors, n = [], 0, 0
-    for job in episodes:
+    paths: dict = {}
+    episodes = run_batches(layout, condition, policy, {RIGHT: [seq] * arms, LEFT: []}, seed, paths=paths)[RIGHT]
+    times, errors, n, peaks, single = [], 0, 0, [], []
+    for job, path in zip(episodes, paths[RIGHT]):
+        p = np.array(path)
+        ends = np.cumsum([math.ceil(ep.duration_s / CONTROL_DT_S - 1e-9) for ep in job])
         for k, ep in enumerate(job[2:], start=2):  # the first two taps start from the ready pose
             n += 1
             if ep.key == seq[k] and job[k - 1].key == seq[k - 1]:
                 times.append(ep.duration_s * 1000)
+                seg = p[ends[k - 1]:ends[k]]
+                if len(seg) >= 2:
+                    speed = np.linalg.norm(np.diff(seg, axis=0), axis=1) / CONTROL_DT_S
+                    peaks.append(float(speed.max()))
+                    single.append(single_peaked(speed))
             elif ep.key != seq[k]:
                 errors += 1
-    return times, errors, n
+    return times, errors, n, peaks, single
 
 
 def main() -> None:
@@ -60,19 +66,27 @@ def main() -> None:
     args = p.parse_args()
     policy = load_policy(args.policy or shipped_policy_dir(args.condition), args.condition)
     base = default_layout()
-    ids, mts = [], []
+    ids, mts, peaks, single = [], [], [], []
+    errors_by_w = defaultdict(lambda: [0, 0])
     print(f"policy {policy.name}, {args.condition}, {args.arms} arms x {args.taps} taps per condition")
     print(f"{'W mm':>5} {'D mm':>5} {'ID bit':>7} {'MT ms':>7} {'errors':>7}")
     for w in WIDTHS_MM:
         for d in DISTANCES_MM:
-            times, errors, n = tap(policy, args.condition, two_targets(base, w / 1000, d / 1000), args.arms,
-                                   args.taps, args.seed)
+            times, errors, n, pk, sg = tap(policy, args.condition, two_targets(base, w / 1000, d / 1000),
+                                           args.arms, args.taps, args.seed)
+            errors_by_w[w][0] += errors
+            errors_by_w[w][1] += n
+            peaks += pk
+            single += sg
             index = math.log2(d / w + 1)
             mt = float(np.mean(times)) if times else float("nan")
             print(f"{w:5.0f} {d:5.0f} {index:7.2f} {mt:7.0f} {errors / max(n, 1):7.1%}")
             if times:
                 ids.append(index)
                 mts.append(mt)
+    print("errors by W: " + ", ".join(f"{w:.0f} mm {e / max(n, 1):.1%}" for w, (e, n) in errors_by_w.items()))
+    print(f"peak speed {np.mean(peaks) if peaks else float('nan'):.2f} m/s, single-peaked "
+          f"{np.mean(single) if single else float('nan'):.0%} of {len(single)} movements")
     x, y = np.array(ids), np.array(mts)
     b, a = np.polyfit(x, y, 1)
     r2 = 1 - ((y - (a + b * x)) ** 2).sum() / ((y - y.mean()) ** 2).sum()

@@ -187,6 +187,11 @@ def test_a_kill_during_a_checkpoint_swap_leaves_a_resumable_run(tmp_path, monkey
     (("--init-from", "nowhere", "--stage", "2"), "no complete training checkpoint"),
     (("--corpus", "nope.txt"), "nope.txt"),
     (("--resume",), "no checkpoint"),
+    (("--hidden", "128"), "--hidden"),
+    (("--hidden", "a,b"), "--hidden"),
+    (("--reset-spread", "1.5"), "--reset-spread"),
+    (("--noise-interval", "0"), "--noise-interval must be positive"),
+    (("--batch-size", "0"), "--batch-size must be positive"),
 ])
 def test_option_errors_are_one_line_and_exit_2(tmp_path, args, fragment):
     code, out = cli("train", "--out", tmp_path / "x", *args)
@@ -264,3 +269,11 @@ def test_train_from_nothing_exports_a_policy_that_simulate_loads(tmp_path):
                   "--hands", "1", "-o", tmp_path / "traces.csv")
     assert sim.returncode == 0, sim.stderr
     assert (tmp_path / "traces.csv").is_file()
+
+
+def test_the_pointing_lab_trains_and_exports_a_policy(tmp_path):
+    cfg = small_config(tmp_path, "lab", lab=True, hidden=(32, 32))
+    state, chosen = sac.train(cfg)
+    meta = json.loads((chosen / "metadata.json").read_text())
+    assert meta["config"]["lab"] is True and meta["hidden"] == [32, 32]
+    assert state["stage_done"]["2"]["steps"] == 800

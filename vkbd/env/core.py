@@ -121,13 +121,18 @@ class _EnvState:
 
 class TypingBatch:
     def __init__(self, layout: Layout, condition: Condition, n: int, task: TaskConfig, stimuli,
-                 curriculum: Curriculum, seed: int = 0, arm: ArmConfig | None = None):
+                 curriculum: Curriculum, seed: int = 0, arm: ArmConfig | None = None,
+                 keyboards: list[tuple[Layout, float, float]] | None = None):
+        """`keyboards`: the geometries drawn per phrase as (layout, size scale, pitch scale), with the keys
+        in `layout`'s order (the pointing lab); default: `task.keyboard_scales` applied to `layout`."""
         self.layout, self.condition, self.n, self.task = layout, condition, n, task
         self.arm = arm or ArmConfig()
         self.stimuli, self.curriculum = stimuli, curriculum
         self.task_rules = task.make_task()
-        self.keyboards = [self._keyboard(layout.resized(size_scale=size, pitch_scale=pitch), size, pitch)
-                          for pitch, size in task.keyboard_scales]
+        if keyboards is None:
+            keyboards = [(layout.resized(size_scale=size, pitch_scale=pitch), size, pitch)
+                         for pitch, size in task.keyboard_scales]
+        self.keyboards = [self._keyboard(lay, size, pitch) for lay, size, pitch in keyboards]
         self.model = self.keyboards[0].model
         self.index = self.keyboards[0].index
         self.datas = [mujoco.MjData(self.model) for _ in range(n)]

@@ -80,6 +80,17 @@ def make_batch(layout: Layout, condition: str, n: int, task: TaskConfig, corpus:
                        curriculum or make_curriculum(layout, task.stage), seed=seed, arm=arm)
 
 
+def make_pointing_batch(layout: Layout, condition: str, n: int, task: TaskConfig,
+                        curriculum: Curriculum | None = None, seed: int = 0, arm=None) -> TypingBatch:
+    """The pointing lab on `layout`'s plane and press rule: reciprocal taps between two round targets
+    (vkbd.env.pointing), in both stages."""
+    from vkbd.env.pointing import Alternating, lab_keyboards
+
+    reference, keyboards = lab_keyboards(layout)
+    return TypingBatch(reference, condition, n, task, Alternating(), curriculum or make_curriculum(reference, task.stage),
+                       seed=seed, arm=arm, keyboards=keyboards)
+
+
 class TypingEnv(gym.Env):
     """One arm typing; `reset()` continues the phrase unless it is finished or a seed is given."""
 

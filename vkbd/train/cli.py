@@ -65,6 +65,7 @@ def train_command(
     reset_spread: Optional[float] = typer.Option(None, "--reset-spread", help="share of phrases starting from a random posture and motor state (default 0.5)"),
     hidden: Optional[str] = typer.Option(None, "--hidden", help="hidden layer widths of actor and critics, e.g. 128,128 (default 128,128)"),
     batch_size: Optional[int] = typer.Option(None, "--batch-size", help="SAC minibatch size (default 256)"),
+    lab: bool = typer.Option(False, "--lab", help="train on the pointing lab (reciprocal taps between two round targets) instead of typing"),
     reward_step: Optional[float] = typer.Option(None, "--reward-step", help="stage-2 reward paid every control step (default -0.1)"),
     ent_coef: Optional[float] = typer.Option(None, "--ent-coef", help="initial entropy coefficient, auto-tuned from there (default 0.1)"),
     critic_warmup: Optional[int] = typer.Option(None, "--critic-warmup", help="stage-2 env steps with the actor frozen while the critics learn (default 20000)"),
@@ -142,7 +143,7 @@ def train_command(
         "gradient_steps": gradient_steps, "learning_rate": learning_rate, "gamma": gamma,
         "ent_coef_init": ent_coef, "critic_warmup_steps": critic_warmup, "torch_threads": threads,
         "checkpoint_every_s": checkpoint_every, "reset_spread": reset_spread, "hidden": widths,
-        "batch_size": batch_size,
+        "batch_size": batch_size, "lab": lab or None,
     }
     with RunLock(run_dir):
         if resume:

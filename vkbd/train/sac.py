@@ -31,7 +31,7 @@ from stable_baselines3.sac.policies import SACPolicy
 from vkbd.env.core import ObsLayout, TaskConfig
 from vkbd.env.curriculum import Curriculum
 from vkbd.env.noise import MotorNoise
-from vkbd.env.typing_env import make_batch, make_curriculum
+from vkbd.env.typing_env import make_batch, make_curriculum, make_pointing_batch
 from vkbd.errors import VkbdError
 from vkbd.layout import load_layout
 from vkbd.model.arm import ArmConfig
@@ -53,6 +53,7 @@ class TrainConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     condition: Literal["mid-air", "surface"] = "mid-air"
+    lab: bool = False  # train on the pointing lab (vkbd.env.pointing) on the layout's plane instead of typing
     stages: list[Literal[1, 2]] = [1, 2]
     steps: dict[int, int] = {1: 400_000, 2: 1_200_000}  # env steps per stage (stage 1 stops at convergence)
     layout: str = str(default_layout_path())
@@ -283,14 +284,23 @@ class Run:
     def build_model(self, stage: int) -> None:
         cfg = self.cfg
         task = cfg.task(stage)
-        base = make_curriculum(self.layout, stage)
+        lab = None
+        if cfg.lab:
+            from vkbd.env.pointing import lab_keyboards
+
+            lab = lab_keyboards(self.layout)
+        base = make_curriculum(lab[0] if lab else self.layout, stage)
         curriculum = Curriculum(base.config.model_copy(update={"interval_steps": cfg.curriculum_interval_steps}))
         saved = self.state["curriculum"].get(str(stage))
         if saved:
             curriculum.load_state_dict(saved)
         seed = cfg.seed * 1000 + stage
-        self.batch = make_batch(self.layout, cfg.condition, cfg.n_envs, task, cfg.corpus, curriculum, seed=seed,
-                                arm=cfg.arm)
+        if lab:
+            self.batch = make_pointing_batch(self.layout, cfg.condition, cfg.n_envs, task, curriculum, seed=seed,
+                                             arm=cfg.arm)
+        else:
+            self.batch = make_batch(self.layout, cfg.condition, cfg.n_envs, task, cfg.corpus, curriculum,
+                                    seed=seed, arm=cfg.arm)
         env = TypingVecEnv(self.batch)
         if self.model is None:
             self.model = SAC(BoundedSACPolicy, env, learning_rate=cfg.learning_rate, buffer_size=cfg.buffer_size,
