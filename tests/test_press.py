@@ -145,3 +145,26 @@ def test_spread_resets_start_anywhere_even_lost_but_never_in_contact(condition):
     lo, hi = b.index.joint_range.T
     assert np.all(spread > 0.5 * (hi - lo))  # far beyond the ready pose's few degrees
     assert np.abs(b.activation[0]).max() > 0.1  # the motors start somewhere in their range too
+
+
+@pytest.mark.parametrize("condition", ["mid-air", "surface"])
+def test_the_fast_path_types_exactly_what_the_full_press_check_does(condition, monkeypatch):
+    """Skipping the press logic in physics steps where nothing can change must not change a trace."""
+    from vkbd.env.press import Keypad
+    from vkbd.paths import shipped_policy_dir
+    from vkbd.policy.io import load_policy
+    from vkbd.simulate.engine import run_batches
+    from vkbd.simulate.hands import LEFT, RIGHT
+
+    lay = default_layout()
+    policy = load_policy(shipped_policy_dir(condition))
+    jobs = {RIGHT: [np.array([lay.labels.index(c) for c in "hello"])], LEFT: []}
+
+    def episodes():
+        out = run_batches(lay, condition, policy, jobs, seed=4)[RIGHT]
+        return [[(e.key, e.xy, e.duration_s) for e in job] for job in out]
+
+    fast = episodes()
+    assert sum(e[0] >= 0 for job in fast for e in job) >= 3  # it pressed keys
+    monkeypatch.setattr(Keypad, "idle", lambda self, s, h: False)
+    assert episodes() == fast

@@ -345,11 +345,16 @@ class TypingBatch:
         acts = self.actuate(i, action)
         hit: Hit | None = None
         sub = 0
-        contacts_only = not self.keyboards[s.keyboard].keypad.fingertip  # the paper's rule reads contacts
+        keypad = self.keyboards[s.keyboard].keypad
+        tip, normal = d.site_xpos[self.index.fingertip_site], keypad.normal  # tip: a view that follows d
         for sub in range(self.substeps):
             d.ctrl[:] = acts[sub]
             mujoco.mj_step(model, d)
-            if contacts_only and d.ncon == 0 and s.armed:  # fast path: nothing touches, nothing to re-arm
+            # fast paths: nothing can register or re-arm in this physics step
+            if keypad.fingertip:
+                if keypad.idle(s.press, float(tip @ normal)):
+                    continue
+            elif d.ncon == 0 and s.armed:  # the paper's rule: nothing touches, nothing to re-arm
                 continue
             h = self.register_contacts(i, (s.steps * self.substeps + sub + 1) * dt)
             if h is not None and hit is None:

@@ -69,6 +69,7 @@ class HeldNoise:
         self.hold = hold
         self.z = np.zeros((n, 2, joints))
         self.left = np.zeros(n, dtype=np.int64)  # physics steps the current draw still holds
+        self._plans: dict[tuple[int, int], tuple[np.ndarray, int, int]] = {}
 
     def reset(self, i: int) -> None:
         self.left[i] = 0
@@ -76,16 +77,22 @@ class HeldNoise:
     def cut(self, i: int) -> None:
         self.left[i] = 0
 
+    def _plan(self, left0: int, K: int) -> tuple[np.ndarray, int, int]:
+        """(which draw each step uses: 0 the held one, j the j-th new one; new draws; steps left after)."""
+        key = (left0, K)
+        if key not in self._plans:
+            k, hold = np.arange(K), self.hold
+            which = np.where(k < left0, 0, 1 + (k - left0) // hold)
+            n_new = int(which[-1])
+            self._plans[key] = (which, n_new, left0 - K if n_new == 0 else hold - ((K - 1 - left0) % hold) - 1)
+        return self._plans[key]
+
     def period(self, i: int, rng: np.random.Generator, K: int) -> np.ndarray:
-        left0, hold = int(self.left[i]), self.hold
-        k = np.arange(K)
-        which = np.where(k < left0, 0, 1 + (k - left0) // hold)  # 0: the held draw, j: the j-th new one
-        n_new = int(which[-1])
+        which, n_new, left = self._plan(int(self.left[i]), K)
         if n_new:
             draws = np.concatenate([self.z[i][:, None], rng.standard_normal((2, n_new, self.z.shape[2]))], axis=1)
         else:
             draws = self.z[i][:, None]
-        z = draws[:, which]
         self.z[i] = draws[:, n_new]
-        self.left[i] = left0 - K if n_new == 0 else hold - ((K - 1 - left0) % hold) - 1
-        return z
+        self.left[i] = left
+        return draws[:, which]

@@ -81,6 +81,13 @@ class Keypad:
         the phrase's first presses)."""
         return self.fingertip_clear(d) and not self.touching(d)
 
+    def idle(self, s: PressState, height: float) -> bool:
+        """Fingertip presses: can nothing change this physics step, with the fingertip centre at `height`
+        along the normal? (The batch's fast path; `step` gives the same answer, slower.)"""
+        if s.armed:
+            return height > self.touch_at and s.low_point is None
+        return height <= self.armed_above
+
     def step(self, s: PressState, d: mujoco.MjData) -> Press | None:
         """After one physics step: the press that registered, if any (updates `s`)."""
         if self.fingertip:
