@@ -1,6 +1,6 @@
 """Fitts' law, which the typing model never trained on: reciprocal tapping between two round targets.
 
-    python benchmarks/fitts.py [--policy DIR] [--condition mid-air] [--arms 16] [--taps 21]
+    python benchmarks/fitts.py [--policy DIR] [--condition mid-air] [--layout FILE] [--arms 16] [--taps 21]
 
 For each width W (15, 25, 35 mm) and distance D (50, 100, 150, 200 mm) on the study keyboard's plane, a
 layout holds two round keys of diameter W, D apart (vkbd.env.pointing.two_targets, as the pointing lab
@@ -22,7 +22,7 @@ import numpy as np
 
 from keystroke_phases import single_peaked
 from vkbd.env.pointing import two_targets
-from vkbd.layout import default_layout
+from vkbd.layout import default_layout, load_layout
 from vkbd.paths import shipped_policy_dir
 from vkbd.policy.io import load_policy
 from vkbd.simulate.engine import run_batches
@@ -59,13 +59,14 @@ def tap(policy, condition: str, layout, arms: int, taps: int, seed: int):
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--policy", type=Path, default=None)
+    p.add_argument("--layout", type=Path, default=None, help="the keyboard whose plane and press rule the targets take")
     p.add_argument("--condition", default="mid-air")
     p.add_argument("--arms", type=int, default=16)
     p.add_argument("--taps", type=int, default=21)
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args()
     policy = load_policy(args.policy or shipped_policy_dir(args.condition), args.condition)
-    base = default_layout()
+    base = load_layout(args.layout) if args.layout else default_layout()
     ids, mts, peaks, single = [], [], [], []
     errors_by_w = defaultdict(lambda: [0, 0])
     print(f"policy {policy.name}, {args.condition}, {args.arms} arms x {args.taps} taps per condition")

@@ -386,7 +386,7 @@ class Run:
                                        "success_rate": snapshot["success_rate"], "snapshot": True,
                                        "wall_s": round(self.wall_s() - self._stage_wall_start, 1)}
         meta = policy_metadata(config=cfg.model_dump(mode="json"), condition=cfg.condition,
-                               layout_name=self.layout.name, arm=cfg.arm, task=cfg.task(2), hidden=cfg.hidden,
+                               layout_name=f"pointing-lab on {self.layout.name}" if cfg.lab else self.layout.name, arm=cfg.arm, task=cfg.task(2), hidden=cfg.hidden,
                                stages=stages, wall_s=self.wall_s(), seed=cfg.seed,
                                ent_coef=float(self.model.log_ent_coef.detach().exp()), snapshot=snapshot,
                                parent_command=self.parent_command)
