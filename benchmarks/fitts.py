@@ -4,8 +4,9 @@
 
 For each width W (15, 25, 35 mm) and distance D (50, 100, 150, 200 mm) on the study keyboard's plane, a
 layout holds two round keys of diameter W, D apart (vkbd.env.pointing.two_targets, as the pointing lab
-trains on). The policy (a typing policy or one of `vkbd train --lab`) taps them alternately, `--taps`
-times per arm; the movement time of a tap is the time from the previous hit to this one. Prints each
+trains on: a press counts on a drawn target only, and one outside both is a miss, an error). The policy
+(a typing policy or one of `vkbd train --lab`) taps them alternately, `--taps` times per arm; the
+movement time of a tap is the time from the previous press to this one. Prints each
 condition's mean movement time of correct taps and error rate, the error rate per W, the fingertip's
 mean peak speed and the share of single-peaked speed profiles, then the least-squares fit over the
 conditions, MT = a + b * ID with ID = log2(D / W + 1), as the last line: `R2=... a=...ms b=...ms/bit`.
@@ -37,7 +38,8 @@ def tap(policy, condition: str, layout, arms: int, taps: int, seed: int):
     """(movement times of correct taps, errors, taps judged, peak speeds, single-peaked flags)."""
     seq = np.array([i % 2 for i in range(taps)])  # a b a b ...
     paths: dict = {}
-    episodes = run_batches(layout, condition, policy, {RIGHT: [seq] * arms, LEFT: []}, seed, paths=paths)[RIGHT]
+    episodes = run_batches(layout, condition, policy, {RIGHT: [seq] * arms, LEFT: []}, seed, paths=paths,
+                           count_misses=True)[RIGHT]
     times, errors, n, peaks, single = [], 0, 0, [], []
     for job, path in zip(episodes, paths[RIGHT]):
         p = np.array(path)

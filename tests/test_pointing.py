@@ -51,3 +51,26 @@ def test_a_pointing_batch_draws_lab_keyboards_and_steps():
     for _ in range(5):
         r, term, trunc, infos, hits = b.step(np.zeros((4, 7)))
     assert b.observe_all().shape == (4, 41)
+
+
+def test_a_press_beside_the_target_is_a_miss_in_the_lab_and_nothing_on_a_keyboard():
+    import mujoco
+
+    from vkbd.model.ik import READY_SEED_DEG, solve_fingertip
+
+    for count_misses in (True, False):
+        task = TaskConfig(stage=2, noise=MotorNoise(signal_sd=0.0, constant_sd=0.0), count_misses=count_misses)
+        b = make_pointing_batch(default_layout(), "mid-air", 1, task, seed=1)
+        b.begin_phrase(0)
+        lay = b.keyboard_of(0).layout
+        assert lay.press.zone == "key"
+        a = lay.key("a")
+        for dz in (0.03, 0.003):  # armed above, then a press 4 mm beside the target's edge
+            xyz = [a.x + a.radius_m + 0.004, a.y, dz]
+            q, err = solve_fingertip(b.model, b.index, lay.to_thorax(xyz), np.radians(READY_SEED_DEG))
+            d = b.datas[0]
+            d.qpos[b.index.joint_qpos] = q
+            mujoco.mj_forward(b.keyboard_of(0).model, d)
+            hit = b.register_contacts(0, 0.0)
+        assert (hit is not None and hit.key == -1 and not hit.correct) if count_misses else hit is None
+        assert not b.state[0].armed

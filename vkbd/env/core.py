@@ -51,6 +51,9 @@ class TaskConfig(BaseModel):
     reward_step: float = Field(-0.1, description="stage 2: paid every control step (the pressure to be fast)")
     ready_height_m: float = Field(0.05, description="the arm starts with the fingertip this far above the keyboard centre")
     reset_noise_deg: float = 5.0
+    count_misses: bool = Field(False, description=(
+        "a press outside every key ends the episode as an error, as a miss in ISO 9241-9 pointing (the "
+        "pointing lab); typing: it types nothing and only costs time"))
     reset_spread: float = Field(0.0, ge=0, le=1, description=(
         "share of phrases that start from a posture drawn uniformly over the joint ranges with motor "
         "states drawn over their range (training: the agent learns to recover from anywhere)"))
@@ -176,8 +179,10 @@ class TypingBatch:
         s, d = self.state[i], self.datas[i]
         kb = self.keyboards[s.keyboard]
         press = kb.keypad.step(s.press, d)
-        if press is None:
-            return None
+        if press is None or (press.key < 0 and not self.task.count_misses):
+            return None  # nothing pressed, or a press that types nothing (on a keyboard: a retry costs time)
+        if press.key < 0:
+            return Hit(i, -1, self.target(i), press.point, t_s, False)
         target = self.target(i)
         dist = np.linalg.norm(kb.key_centers[press.key] - kb.key_centers[target])
         return Hit(i, press.key, target, press.point, t_s, bool(dist <= self.tolerance(i) + 1e-9))

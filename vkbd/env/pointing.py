@@ -1,7 +1,8 @@
 """The pointing lab: reciprocal tapping between two round targets on the keyboard plane (ISO 9241-9 style).
 
-The same arm, motors, noise and press rule as typing, on keyboards of two targets of width W at distance
-D in one of four directions, so that a question about the motor model or the press rule is a short
+The same arm, motors, noise and press rule as typing (a press counts on the drawn target only, and a
+press outside both is a miss that ends the tap as an error: `TaskConfig.count_misses`), on keyboards of
+two targets of width W at distance D in one of four directions, so that a question about the motor model or the press rule is a short
 training run (`vkbd train --task pointing`) and a Fitts' law fit (`benchmarks/fitts.py`), not a typing
 retrain. W and D lie inside the typing keyboards' range (keys 15-35 mm; key-to-key distances 25-250 mm).
 """
@@ -24,14 +25,16 @@ TAPS = (20, 40)
 
 def two_targets(base: Layout, width_m: float, distance_m: float, direction_deg: float = 0.0) -> Layout:
     """Targets 'a' and 'b' of diameter `width_m`, `distance_m` apart through the keyboard origin, on the
-    base layout's plane and with its press rule; and a space bar out of the way (every layout has one)."""
+    base layout's plane and with its press rule, a press counting only on a drawn target (zone 'key', as a
+    pointing experiment scores it); and a space bar out of the way (every layout has one)."""
     u = np.array([math.cos(math.radians(direction_deg)), math.sin(math.radians(direction_deg))])
     a, b = -u * distance_m / 2, u * distance_m / 2
     keys = [dict(label="a", x=float(a[0]), y=float(a[1]), shape="circle", size_m=width_m),
             dict(label="b", x=float(b[0]), y=float(b[1]), shape="circle", size_m=width_m),
             dict(label="space", x=0.0, y=-0.16, shape="rectangle", size_m=(0.06, 0.018))]
     return Layout(name=f"fitts-w{width_m * 1000:.0f}-d{distance_m * 1000:.0f}-a{direction_deg:.0f}",
-                  pose=base.pose, keys=keys, press=base.press)
+                  pose=base.pose, keys=keys,
+                  press=base.press if base.press.bodies == "arm" else base.press.model_copy(update={"zone": "key"}))
 
 
 def lab_keyboards(base: Layout) -> tuple[Layout, list[tuple[Layout, float, float]]]:

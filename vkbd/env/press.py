@@ -8,7 +8,8 @@ belongs to. A fingertip press is read from the fingertip alone, as a VR keyboard
 - crossing: the press lands where the fingertip sphere first reaches the plane; lowest: at the lowest
   point of the tap, registered when the fingertip stops going down;
 - the key: the nearest key's outline (`zone` key), or its cell, the outline grown by half the gap to the
-  neighbours (`zone` cell); a press outside every zone types nothing but still needs a lift-off.
+  neighbours (`zone` cell); a press outside every zone is a miss (key -1): it types nothing but still
+  needs a lift-off.
 
 The paper's rule (`bodies` arm) registers the deepest contact of any arm body with a drawn key; the arm
 must touch nothing and the fingertip be clear of the keys before the next.
@@ -30,7 +31,7 @@ LIFT_OFF_M = 0.005
 
 @dataclass
 class Press:
-    key: int  # index into layout.keys
+    key: int  # index into layout.keys; -1: it landed outside every key's zone (a miss)
     point: np.ndarray  # where it landed, keyboard frame (m)
 
 
@@ -119,7 +120,7 @@ class Keypad:
     def _land(self, p: np.ndarray) -> Press | None:
         xy = self.to_keyboard_xy(p)
         key, dist = self.layout.nearest_key(xy)
-        return Press(int(key), xy) if float(dist) <= self.margin + 1e-12 else None
+        return Press(int(key) if float(dist) <= self.margin + 1e-12 else -1, xy)
 
     # -- the paper's rule: any arm body on a drawn key
     def _arm_step(self, s: PressState, d: mujoco.MjData) -> Press | None:

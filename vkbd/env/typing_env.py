@@ -125,7 +125,7 @@ class TypingEnv(gym.Env):
         info = infos[0]
         if "hit" in info:
             h = info["hit"]
-            info["hit"] = {"key": self.layout.keys[h.key].label, "x_m": float(h.xy[0]), "y_m": float(h.xy[1]),
+            info["hit"] = {"key": self.layout.keys[h.key].label if h.key >= 0 else None, "x_m": float(h.xy[0]), "y_m": float(h.xy[1]),
                            "t_s": h.t_s, "correct": h.correct}
         # An ended episode returns its terminal state; the next target shows from the next reset/step on.
         obs = info["terminal_observation"] if "terminal_observation" in info else self.batch.observe(0)

@@ -68,14 +68,15 @@ def policy_task(policy: LoadedPolicy) -> TaskConfig:
 
 def run_batches(layout: Layout, condition: str, policy: LoadedPolicy, jobs: dict[str, list[np.ndarray]],
                  seed: int, paths: dict[str, list[list]] | None = None,
-                 seeds: dict[str, list] | None = None) -> dict[str, list[list[Episode]]]:
+                 seeds: dict[str, list] | None = None, count_misses: bool = False) -> dict[str, list[list[Episode]]]:
     """Type every job of both hands; returns, per hand and job, one Episode per character.
 
     `seeds[hand][j]` seeds job j's generator. With `paths`, also appends each job's fingertip position
-    (keyboard frame, x y z) every control step.
+    (keyboard frame, x y z) every control step. `count_misses`: a press outside every key ends the
+    character as an error (key -1), as a pointing experiment scores it.
     """
     meta = policy.metadata
-    task = policy_task(policy)
+    task = policy_task(policy).model_copy(update={"count_misses": count_misses})
     tolerance = float(meta.get("stages", {}).get("2", {}).get("tolerance_m", 0.0))
     layouts = {RIGHT: layout, LEFT: mirror_layout(layout)}
     batches: dict[str, TypingBatch] = {}

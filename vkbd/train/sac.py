@@ -95,7 +95,7 @@ class TrainConfig(BaseModel):
     def task(self, stage: int) -> TaskConfig:
         return TaskConfig(stage=stage, noise=self.noise_model(), reward_step=self.reward_step,
                           obs_layout=self.obs_layout, keyboard_scales=self.keyboard_scales,
-                          reset_spread=self.reset_spread)
+                          reset_spread=self.reset_spread, count_misses=self.lab)
 
 
 # ---- the one SB3 extension: a target critic bounded by the largest return --------------------------
