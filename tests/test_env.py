@@ -352,13 +352,14 @@ def test_second_order_motors_filter_the_torque_in_the_physics():
 
 
 def test_motor_noise_is_on_the_excitation_with_its_statistics():
-    """Each draw is held for the noise's interval (40 ms: 20 physics steps, two control periods), then
-    redrawn independently, with the sds of eq. (1)."""
+    """Each draw is held for the noise's interval (20 ms: one control period; 40 ms: two), then redrawn
+    independently, with the sds of eq. (1)."""
     from vkbd.model.actuator import MotorModel
     from vkbd.model.arm import ArmConfig
 
     noise = MotorNoise()
-    assert (noise.signal_sd, noise.constant_sd, noise.interval_s) == (0.103, 0.185, 0.04)
+    assert (noise.signal_sd, noise.constant_sd, noise.interval_s) == (0.103, 0.185, 0.02)
+    noise = MotorNoise(interval_s=0.04)
     b = make_batch(default_layout(), "mid-air", 1, QUIET.model_copy(update={"noise": noise}))
     b.begin_phrase(0)
     filt = b.filter
@@ -390,7 +391,7 @@ def test_motor_noise_is_on_the_excitation_with_its_statistics():
 
 
 def test_a_hit_starts_the_next_movement_with_a_fresh_noise_draw():
-    b = make_batch(default_layout(), "mid-air", 1, QUIET.model_copy(update={"noise": MotorNoise()}))
+    b = make_batch(default_layout(), "mid-air", 1, QUIET.model_copy(update={"noise": MotorNoise(interval_s=0.04)}))
     b.begin_phrase(0)
     b.actuate(0, np.full(7, 0.5))
     assert b.noise.left[0] == 10  # half of the 40 ms draw still to hold
