@@ -64,7 +64,7 @@ def test_a_press_beside_the_target_is_a_miss_in_the_lab_and_nothing_on_a_keyboar
         b.begin_phrase(0)
         lay = b.keyboard_of(0).layout
         assert lay.press.zone == "key"
-        a = lay.key("a")
+        a = lay.keys[b.target(0)]
         for dz in (0.03, 0.003):  # armed above, then a press 4 mm beside the target's edge
             xyz = [a.x + a.radius_m + 0.004, a.y, dz]
             q, err = solve_fingertip(b.model, b.index, lay.to_thorax(xyz), np.radians(READY_SEED_DEG))
@@ -72,5 +72,16 @@ def test_a_press_beside_the_target_is_a_miss_in_the_lab_and_nothing_on_a_keyboar
             d.qpos[b.index.joint_qpos] = q
             mujoco.mj_forward(b.keyboard_of(0).model, d)
             hit = b.register_contacts(0, 0.0)
-        assert (hit is not None and hit.key == -1 and not hit.correct) if count_misses else hit is None
+        if count_misses:  # an error once the tolerance is 0; correct while it still reaches the point
+            assert hit is not None and hit.key == -1 and hit.correct == (b.tolerance(0) > a.radius_m + 0.004)
+        else:
+            assert hit is None
         assert not b.state[0].armed
+
+
+def test_the_lab_curriculum_shrinks_from_100_mm_to_the_targets():
+    from vkbd.env.pointing import lab_curriculum
+
+    reference, _ = lab_keyboards(default_layout())
+    c = lab_curriculum(reference, 2)
+    assert c.tolerance == 0.1 and c.config.snap_to_zero_below_m == reference.key("a").radius_m

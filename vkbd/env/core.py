@@ -181,8 +181,9 @@ class TypingBatch:
         press = kb.keypad.step(s.press, d)
         if press is None or (press.key < 0 and not self.task.count_misses):
             return None  # nothing pressed, or a press that types nothing (on a keyboard: a retry costs time)
-        if press.key < 0:
-            return Hit(i, -1, self.target(i), press.point, t_s, False)
+        if press.key < 0:  # a miss counts as correct only while the tolerance reaches from the target to it
+            dist = np.linalg.norm(press.point - kb.key_centers[self.target(i)])
+            return Hit(i, -1, self.target(i), press.point, t_s, bool(dist <= self.tolerance(i) + 1e-9))
         target = self.target(i)
         dist = np.linalg.norm(kb.key_centers[press.key] - kb.key_centers[target])
         return Hit(i, press.key, target, press.point, t_s, bool(dist <= self.tolerance(i) + 1e-9))

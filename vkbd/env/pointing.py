@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from vkbd.env.core import Job
+from vkbd.env.curriculum import Curriculum, CurriculumConfig, stage1_curriculum
 from vkbd.layout.schema import Layout
 
 WIDTHS_M = (0.015, 0.025, 0.035)
@@ -43,6 +44,16 @@ def lab_keyboards(base: Layout) -> tuple[Layout, list[tuple[Layout, float, float
     variants = [(two_targets(base, w, d, angle), w / w0, d / d0)
                 for w in WIDTHS_M for d in DISTANCES_M for angle in DIRECTIONS_DEG]
     return two_targets(base, w0, d0), variants
+
+
+def lab_curriculum(reference: Layout, stage: int) -> Curriculum:
+    """Stage 1 as in typing (down to the target's radius); stage 2 from 100 mm to 0, a press within the
+    tolerance of the target's centre counting as correct, whether on a target or a miss beside it, so that
+    the agent first learns to press at all and then to land on the target."""
+    radius = reference.key("a").radius_m
+    if stage == 1:
+        return Curriculum(stage1_curriculum(radius))
+    return Curriculum(CurriculumConfig(initial_m=0.100, floor_m=0.0, snap_to_zero_below_m=radius))
 
 
 class Alternating:

@@ -84,10 +84,10 @@ def make_pointing_batch(layout: Layout, condition: str, n: int, task: TaskConfig
                         curriculum: Curriculum | None = None, seed: int = 0, arm=None) -> TypingBatch:
     """The pointing lab on `layout`'s plane and press rule: reciprocal taps between two round targets
     (vkbd.env.pointing), in both stages."""
-    from vkbd.env.pointing import Alternating, lab_keyboards
+    from vkbd.env.pointing import Alternating, lab_curriculum, lab_keyboards
 
     reference, keyboards = lab_keyboards(layout)
-    return TypingBatch(reference, condition, n, task, Alternating(), curriculum or make_curriculum(reference, task.stage),
+    return TypingBatch(reference, condition, n, task, Alternating(), curriculum or lab_curriculum(reference, task.stage),
                        seed=seed, arm=arm, keyboards=keyboards)
 
 

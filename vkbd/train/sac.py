@@ -286,10 +286,10 @@ class Run:
         task = cfg.task(stage)
         lab = None
         if cfg.lab:
-            from vkbd.env.pointing import lab_keyboards
+            from vkbd.env.pointing import lab_curriculum, lab_keyboards
 
             lab = lab_keyboards(self.layout)
-        base = make_curriculum(lab[0] if lab else self.layout, stage)
+        base = lab_curriculum(lab[0], stage) if lab else make_curriculum(self.layout, stage)
         curriculum = Curriculum(base.config.model_copy(update={"interval_steps": cfg.curriculum_interval_steps}))
         saved = self.state["curriculum"].get(str(stage))
         if saved:
