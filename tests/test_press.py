@@ -131,15 +131,14 @@ def test_layout_press_rule_is_validated_with_a_message():
 
 
 @pytest.mark.parametrize("condition", ["mid-air", "surface"])
-def test_spread_resets_start_anywhere_even_lost_but_never_in_contact(condition):
+def test_spread_resets_start_anywhere_on_the_users_side_never_in_contact(condition):
     task = QUIET.model_copy(update={"reset_spread": 1.0})
     b, lay = _batch(condition=condition, task=task)
     postures = []
     for _ in range(60):
         b.reset_arm(0)
         d = b.datas[0]
-        assert not b.keyboard_of(0).keypad.touching(d)
-        assert b.state[0].armed == b.keyboard_of(0).keypad.fingertip_clear(d)
+        assert b.state[0].armed and not b.keyboard_of(0).keypad.touching(d)
         postures.append(d.qpos[b.index.joint_qpos].copy())
     spread = np.ptp(np.array(postures), axis=0)
     lo, hi = b.index.joint_range.T

@@ -189,10 +189,10 @@ class TypingBatch:
         return Hit(i, press.key, target, press.point, t_s, bool(dist <= self.tolerance(i) + 1e-9))
 
     def reset_arm(self, i: int, tries: int = 20) -> None:
-        """Ready pose plus joint noise, redrawn until the arm is clear of the keyboard and touches nothing
-        (armed): a start in contact would silently swallow the phrase's first hits. For a `reset_spread`
-        share of phrases (training), a posture and motor state drawn over their whole ranges instead,
-        redrawn until it touches nothing; it may start behind a mid-air keyboard (not armed)."""
+        """Ready pose plus joint noise (or, for a `reset_spread` share of phrases in training, a posture and
+        motor state drawn over their whole ranges), redrawn until the fingertip is clear of the keyboard on
+        the user's side and the arm touches nothing (armed): a start in contact would silently swallow the
+        phrase's first hits, and a hand under a desk or behind the keys cannot come back within a phrase."""
         d = self.datas[i]
         kb = self.keyboards[self.state[i].keyboard]
         lo, hi = self.index.joint_range.T
@@ -211,12 +211,6 @@ class TypingBatch:
                 noise = np.radians(self.task.reset_noise_deg) * rng.standard_normal(C.N_JOINTS)
                 d.qpos[self.index.joint_qpos] = np.clip(self.q_ready + (noise if attempt < tries else 0.0), lo, hi)
             mujoco.mj_forward(kb.model, d)
-            if spread and attempt < tries:
-                # a spread start may be a lost hand (behind a mid-air keyboard: not armed), never in contact
-                if not kb.keypad.touching(d):
-                    self.state[i].press = PressState(armed=kb.keypad.fingertip_clear(d))
-                    return
-                continue
             self.state[i].press = PressState(armed=kb.keypad.ready(d))
             if self.state[i].armed:
                 return
