@@ -1,33 +1,36 @@
 #!/usr/bin/env bash
 # The pointing lab's ablation table (docs/results.md): each variant of the motor model or press rule is
-# trained from nothing on the lab (`vkbd train --lab`, mid-air, two variants at a time, one core each),
-# then tapped by benchmarks/fitts.py; prints one summary line per variant at the end.
+# trained from nothing on the lab (`vkbd train --lab`, mid-air, 128x128 networks, two variants at a time,
+# one core each), then tapped by benchmarks/fitts.py; prints one summary line per variant at the end.
 # Usage: bash benchmarks/pointing_ablation.sh [OUT_DIR] [STEPS] [VARIANT ...]
-# STEPS per stage (default 300000; about 10 minutes a variant). Variants (default: all):
-#   noise-40ms (what ships), noise-20ms, noise-2ms, noise-half (sds x 0.5), press-arm (the paper's rule)
+# STEPS per stage (default 250000; about 10 minutes a variant). Variants (default: all):
+#   vr-20ms   fingertip presses on the drawn target, noise drawn once per 20 ms control step
+#   vr-2ms    the same, noise drawn every 2 ms physics step (what the shipped policies trained with)
+#   vr-40ms   the same, noise held 40 ms (sim-mpc's control step)
+#   paper-2ms the paper's press rule (any arm body), noise every 2 ms: the shipped model
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-runs/lab}
-STEPS=${2:-300000}
+STEPS=${2:-250000}
 shift $(( $# > 2 ? 2 : $# ))
 VARIANTS=("$@")
-[ ${#VARIANTS[@]} -eq 0 ] && VARIANTS=(noise-40ms noise-20ms noise-2ms noise-half press-arm)
+[ ${#VARIANTS[@]} -eq 0 ] && VARIANTS=(vr-20ms vr-2ms vr-40ms paper-2ms)
 mkdir -p "$OUT"
 export MUJOCO_GL=${MUJOCO_GL:-egl}
-python - "$OUT/paper-press.json" <<'EOF'
+python - "$OUT" <<'EOF2'
 import json, sys
 from vkbd.layout import default_layout
 lay = default_layout().model_dump(mode="json", exclude={"rows"})
-lay["press"] = {"bodies": "arm", "zone": "key"}
-json.dump(lay, open(sys.argv[1], "w"), indent=1)
-EOF
+for name, press in (("vr", {"bodies": "fingertip"}), ("paper", {"bodies": "arm", "zone": "key"})):
+    json.dump(dict(lay, press=press), open(f"{sys.argv[1]}/{name}-press.json", "w"), indent=1)
+EOF2
+layout_of() { echo "$OUT/${1%%-*}-press.json"; }
 flags() {
+  local common="--hidden 128,128 --reset-spread 0 --layout $(layout_of "$1")"
   case "$1" in
-    noise-40ms) echo "" ;;
-    noise-20ms) echo "--noise-interval 0.02" ;;
-    noise-2ms) echo "--noise-interval 0.002" ;;
-    noise-half) echo "--noise-signal 0.0515 --noise-constant 0.0925" ;;
-    press-arm) echo "--layout $OUT/paper-press.json" ;;
+    vr-20ms) echo "$common --noise-interval 0.02" ;;
+    vr-2ms|paper-2ms) echo "$common --noise-interval 0.002" ;;
+    vr-40ms) echo "$common --noise-interval 0.04" ;;
     *) echo "unknown variant $1" >&2; exit 2 ;;
   esac
 }
@@ -45,9 +48,7 @@ while [ $i -lt ${#VARIANTS[@]} ]; do
   i=$((i + 2))
 done
 for v in "${VARIANTS[@]}"; do
-  layout=()
-  [ "$v" = press-arm ] && layout=(--layout "$OUT/paper-press.json")
-  python benchmarks/fitts.py --condition mid-air --policy "$OUT/$v/policy" "${layout[@]}" > "$OUT/$v.fitts.txt"
+  python benchmarks/fitts.py --condition mid-air --policy "$OUT/$v/policy" --layout "$(layout_of "$v")" > "$OUT/$v.fitts.txt"
 done
 for v in "${VARIANTS[@]}"; do
   printf '%-11s %s | %s | %s\n' "$v" "$(tail -n 1 "$OUT/$v.fitts.txt")" \

@@ -358,7 +358,7 @@ def test_motor_noise_is_on_the_excitation_with_its_statistics():
     from vkbd.model.arm import ArmConfig
 
     noise = MotorNoise()
-    assert (noise.signal_sd, noise.constant_sd, noise.interval_s) == (0.103, 0.185, 0.02)
+    assert (noise.signal_sd, noise.constant_sd, noise.interval_s) == (0.103, 0.185, 0.002)
     noise = MotorNoise(interval_s=0.04)
     b = make_batch(default_layout(), "mid-air", 1, QUIET.model_copy(update={"noise": noise}))
     b.begin_phrase(0)

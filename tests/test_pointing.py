@@ -12,12 +12,12 @@ from vkbd.layout.schema import PressRule
 
 
 def test_two_targets_lie_on_the_base_plane_at_the_distance_asked():
-    base = default_layout().model_copy(update={"press": PressRule(zone="key")})
+    base = default_layout().model_copy(update={"press": PressRule(bodies="fingertip", zone="cell")})
     lay = two_targets(base, 0.015, 0.15, 45.0)
     a, b = np.array(lay.key("a").center), np.array(lay.key("b").center)
     assert np.linalg.norm(b - a) == pytest.approx(0.15) and (b - a)[0] == pytest.approx((b - a)[1])
     assert lay.key("a").radius_m == pytest.approx(0.0075)
-    assert lay.pose == base.pose and lay.press == base.press
+    assert lay.pose == base.pose and lay.press == base.press.model_copy(update={"zone": "key"})
     assert [k.label for k in lay.keys] == ["a", "b", "space"]
 
 
@@ -60,7 +60,8 @@ def test_a_press_beside_the_target_is_a_miss_in_the_lab_and_nothing_on_a_keyboar
 
     for count_misses in (True, False):
         task = TaskConfig(stage=2, noise=MotorNoise(signal_sd=0.0, constant_sd=0.0), count_misses=count_misses)
-        b = make_pointing_batch(default_layout(), "mid-air", 1, task, seed=1)
+        vr = default_layout().model_copy(update={"press": PressRule(bodies="fingertip")})
+        b = make_pointing_batch(vr, "mid-air", 1, task, seed=1)
         b.begin_phrase(0)
         lay = b.keyboard_of(0).layout
         assert lay.press.zone == "key"

@@ -16,6 +16,7 @@ from vkbd.model.ik import READY_SEED_DEG, solve_fingertip
 
 QUIET = TaskConfig(stage=2, noise=MotorNoise(signal_sd=0.0, constant_sd=0.0))
 PAPER = PressRule(bodies="arm", zone="key")
+VR = PressRule(bodies="fingertip")
 
 
 def _batch(rule: PressRule | None = None, condition="mid-air", task=QUIET):
@@ -43,11 +44,12 @@ def _gap_between(lay, a, b):
     return 0.5 * (np.array(ka.center) + np.array(kb.center))
 
 
-def test_default_press_rule_is_a_vr_keyboards():
-    assert default_layout().press == PressRule(bodies="fingertip", point="crossing", zone="cell")
+def test_default_press_rule_is_the_papers_and_a_vr_keyboards_is_one_field_away():
+    assert default_layout().press.bodies == "arm"  # what the shipped policies were trained with
+    assert VR == PressRule(bodies="fingertip", point="crossing", zone="cell")
 
 
-@pytest.mark.parametrize("rule", [None, PAPER], ids=["fingertip", "paper"])
+@pytest.mark.parametrize("rule", [VR, PAPER], ids=["fingertip", "paper"])
 def test_a_press_needs_a_lift_off_before_the_next(rule):
     b, lay = _batch(rule)
     g, h = lay.key("g"), lay.key("h")
@@ -62,7 +64,7 @@ def test_a_press_needs_a_lift_off_before_the_next(rule):
 
 
 def test_a_fingertip_press_lands_where_the_fingertip_crosses_the_plane():
-    b, lay = _batch()
+    b, lay = _batch(VR)
     g = lay.key("g")
     _place(b, [g.x, g.y, 0.03])
     hit = _place(b, [g.x + 0.004, g.y - 0.003, 0.004])
@@ -75,17 +77,17 @@ def test_a_press_in_the_gap_belongs_to_the_nearest_cell_but_to_no_drawn_key():
     assert lay.nearest_key(gap)[1] > 0  # outside both drawn outlines
     assert 0 < lay.cell_margin() < lay.min_center_distance() / 2
     point = gap + np.array([-0.0005, 0.0])  # a little nearer 'g'
-    b, _ = _batch()
+    b, _ = _batch(VR)
     _place(b, [*point, 0.03])
     hit = _place(b, [*point, 0.004])
     assert hit is not None and lay.keys[hit.key].label == "g"
-    b, _ = _batch(PressRule(zone="key"))
+    b, _ = _batch(PressRule(bodies="fingertip", zone="key"))
     _place(b, [*point, 0.03])
     assert _place(b, [*point, 0.004]) is None and not b.state[0].armed  # types nothing, yet needs a lift-off
 
 
 def test_a_lowest_point_press_waits_for_the_fingertip_to_turn():
-    b, lay = _batch(PressRule(point="lowest"))
+    b, lay = _batch(PressRule(bodies="fingertip", point="lowest"))
     g = lay.key("g")
     _place(b, [g.x, g.y, 0.03])
     assert _place(b, [g.x, g.y, 0.004]) is None  # reached the plane, still going down
@@ -112,10 +114,10 @@ def _posture_with_the_hand_on_a_key_and_the_fingertip_clear(b):
     pytest.fail("no such posture found")
 
 
-def test_only_the_fingertip_presses_by_default():
+def test_only_the_fingertip_presses_on_a_fingertip_keyboard():
     """The hand or forearm on a key while the fingertip is above the keys: the paper's rule registers a
     press, a fingertip keyboard does not."""
-    for rule, presses in ((None, False), (PAPER, True)):
+    for rule, presses in ((VR, False), (None, True)):
         b, _ = _batch(rule)
         _posture_with_the_hand_on_a_key_and_the_fingertip_clear(b)
         b.state[0].armed = True
@@ -148,6 +150,7 @@ def test_spread_resets_start_anywhere_on_the_users_side_never_in_contact(conditi
 
 @pytest.mark.parametrize("condition", ["mid-air", "surface"])
 def test_the_fast_path_types_exactly_what_the_full_press_check_does(condition, monkeypatch):
+    """(On a fingertip keyboard: the paper's rule has its own fast path, `ncon == 0` while armed.)"""
     """Skipping the press logic in physics steps where nothing can change must not change a trace."""
     from vkbd.env.press import Keypad
     from vkbd.paths import shipped_policy_dir
@@ -155,7 +158,7 @@ def test_the_fast_path_types_exactly_what_the_full_press_check_does(condition, m
     from vkbd.simulate.engine import run_batches
     from vkbd.simulate.hands import LEFT, RIGHT
 
-    lay = default_layout()
+    lay = default_layout().model_copy(update={"press": VR})
     policy = load_policy(shipped_policy_dir(condition))
     jobs = {RIGHT: [np.array([lay.labels.index(c) for c in "hello"])], LEFT: []}
 
@@ -167,3 +170,26 @@ def test_the_fast_path_types_exactly_what_the_full_press_check_does(condition, m
     assert sum(e[0] >= 0 for job in fast for e in job) >= 3  # it pressed keys
     monkeypatch.setattr(Keypad, "idle", lambda self, s, h: False)
     assert episodes() == fast
+
+
+@pytest.mark.parametrize("condition", ["mid-air", "surface"])
+def test_the_shipped_policies_type_as_before_the_press_and_noise_rework(condition, tmp_path, capsys, monkeypatch):
+    """Same seed, same traces: the shipped policies on the default keyboard (the paper's press rule, their
+    recorded noise) type the touches recorded with the code before presses moved to vkbd.env.press and
+    the noise gained its interval (tests/data: two phrases, seed 5)."""
+    import csv
+    from pathlib import Path
+
+    from conftest import ROOT, run_cli_in_process
+
+    phrases = tmp_path / "phrases.txt"
+    phrases.write_text("the quick brown fox\njumps over a lazy dog\n")
+    out = tmp_path / "t.csv"
+    proc = run_cli_in_process(capsys, monkeypatch, "simulate", ROOT / "layouts" / "dudley2019-hex.json", phrases,
+                              "--condition", condition, "--seed", "5", "--workers", "1", "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    golden = list(csv.DictReader(open(Path(__file__).parent / "data" / f"shipped-{condition}-seed5.csv")))
+    now = list(csv.DictReader(open(out)))
+    assert len(now) == len(golden)
+    for g, n in zip(golden, now):
+        assert [n[k] for k in g] == list(g.values())

@@ -80,7 +80,7 @@ def test_exported_metadata_records_what_reproduces_the_policy(tmp_path):
     assert meta["format"] == "vkbd-policy/2" and meta["obs_layout"] == "v2" and meta["obs_dim"] == 41
     assert meta["config"] == cfg.model_dump(mode="json") and meta["seed"] == 3
     assert meta["arm"]["motor"]["actuator"] == "second-order" and pol.arm() == cfg.arm
-    assert meta["noise"] == cfg.noise_model().model_dump() == {"signal_sd": 0.103, "constant_sd": 0.185, "interval_s": 0.02}
+    assert meta["noise"] == cfg.noise_model().model_dump() == {"signal_sd": 0.103, "constant_sd": 0.185, "interval_s": 0.002}
     assert meta["machine"]["cpu_count"] >= 1 and isinstance(meta["command"], list)
     assert set(meta["versions"]) >= {"vkbd", "mujoco", "stable-baselines3", "torch", "python"}
     for s in ("1", "2"):

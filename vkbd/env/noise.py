@@ -1,11 +1,12 @@
 """Motor noise of eq. (1): a = clip(mu * a_hat + eps, -1, 1), mu ~ N(1, sd_signal), eps ~ N(0, sd_const).
 
 A white-noise sd has no meaning without the interval it is drawn for, so the noise states it: each draw of
-(mu, eps) is held for `interval_s` and then redrawn. The default follows the models its sds come from,
-which draw once per control step and hold it over the step: sim-mpc (Klar et al. 2023: 0.103 / 0.185 on
-the excitation of the same 30 / 40 ms second-order activation, its control step 40 ms) and
-User-in-the-Box (its 50 ms action); ours is 20 ms (docs/arm-model.md). The paper's instant motors draw
-once per control step too.
+(mu, eps) is held for `interval_s` and then redrawn. The shipped policies were trained with a draw every
+2 ms physics step (the default). The models the sds come from draw once per control step and hold it
+over the step: sim-mpc (Klar et al. 2023: 0.103 / 0.185 on the excitation of the same 30 / 40 ms
+second-order activation, its control step 40 ms) and User-in-the-Box (its 50 ms action); with our 20 ms
+control step that is `interval_s=0.02`, which the typing curriculum did not yet train through
+(docs/decisions.md). The paper's instant motors draw once per control step.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field
 # What a policy that recorded no interval was trained with: a draw every physics step (second-order
 # motors), or once per control period (instant motors).
 LEGACY_SECOND_ORDER_INTERVAL_S = 0.002
-CONTROL_STEP_INTERVAL_S = 0.020  # one draw per 20 ms control step
+PHYSICS_STEP_INTERVAL_S = 0.002  # a draw every physics step: what the shipped policies trained with
 
 
 class MotorNoise(BaseModel):
@@ -25,7 +26,7 @@ class MotorNoise(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid")
     signal_sd: float = Field(0.103, ge=0, description="sd of the multiplicative (signal-dependent) factor mu around 1")
     constant_sd: float = Field(0.185, ge=0, description="sd of the additive (constant) term eps")
-    interval_s: float = Field(CONTROL_STEP_INTERVAL_S, gt=0, description="each draw is held this long, then redrawn")
+    interval_s: float = Field(PHYSICS_STEP_INTERVAL_S, gt=0, description="each draw is held this long, then redrawn")
 
     def perturb(self, a_hat: np.ndarray, rng: np.random.Generator, shape: tuple[int, ...] | None = None) -> np.ndarray:
         """Perturbed copies of `a_hat`, of `shape` (default its own; a_hat broadcasts to it), one draw each."""
@@ -44,7 +45,7 @@ class MotorNoise(BaseModel):
     def for_actuator(cls, actuator: str, control_dt_s: float = 0.02) -> "MotorNoise":
         """Instant motors: the values the paper-style policies were trained with, once per control step.
         Second-order activation: Fischer et al. (2021) after van Beers et al. (2004), 0.103 signal-dependent
-        and 0.185 constant on the normalised excitation, one draw per control step (docs/arm-model.md)."""
+        and 0.185 constant on the normalised excitation, a draw every physics step (docs/arm-model.md)."""
         if actuator == "instant":
             return cls(signal_sd=0.1, constant_sd=0.02, interval_s=control_dt_s)
         return cls()

@@ -34,7 +34,7 @@ def two_targets(base: Layout, width_m: float, distance_m: float, direction_deg: 
             dict(label="b", x=float(b[0]), y=float(b[1]), shape="circle", size_m=width_m),
             dict(label="space", x=0.0, y=-0.16, shape="rectangle", size_m=(0.06, 0.018))]
     return Layout(name=f"fitts-w{width_m * 1000:.0f}-d{distance_m * 1000:.0f}-a{direction_deg:.0f}",
-                  pose=base.pose, keys=keys,
+                  pose=base.pose, keys=keys, surface_margin_m=base.surface_margin_m,
                   press=base.press if base.press.bodies == "arm" else base.press.model_copy(update={"zone": "key"}))
 
 

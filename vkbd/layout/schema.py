@@ -38,11 +38,12 @@ class Pose(BaseModel):
 
 
 class PressRule(BaseModel):
-    """How the keyboard detects a key press (docs/layouts.md#key-presses). Defaults: what typical VR
-    keyboards do; `{"bodies": "arm", "zone": "key"}` is the paper's rule."""
+    """How the keyboard detects a key press (docs/layouts.md#key-presses). Default: the paper's rule, what
+    the shipped policies were trained with; `{"bodies": "fingertip"}` is what VR keyboards that track the
+    index fingertip do."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
-    bodies: Literal["fingertip", "arm"] = Field("fingertip", description=(
+    bodies: Literal["fingertip", "arm"] = Field("arm", description=(
         "fingertip: only the index fingertip presses (a tracked-finger VR keyboard); arm: any arm body "
         "touching a drawn key presses it (the paper)"))
     point: Literal["crossing", "lowest"] = Field("crossing", description=(
@@ -169,6 +170,8 @@ class Layout(BaseModel):
     rows: RowBlock | None = Field(None, description="compact form: rows of same-shaped keys, expanded into `keys`")
     keys: list[Key] = Field(default_factory=list)
     press: PressRule = Field(default_factory=PressRule, description="how a key press is detected")
+    surface_margin_m: float = Field(0.06, ge=0, description=(
+        "surface condition: how far the rigid surface (the desk) reaches beyond the keys on every side"))
 
     @model_validator(mode="before")
     @classmethod
@@ -291,7 +294,8 @@ class Layout(BaseModel):
             size = tuple(s * size_scale for s in k.size_m) if isinstance(k.size_m, tuple) else k.size_m * size_scale
             keys.append(k.model_copy(update=dict(x=k.x * pitch_scale, y=k.y * pitch_scale, size_m=size)))
         pose = self.pose.model_copy(update=pose_changes)
-        return Layout(name=self.name, description=self.description, pose=pose, keys=keys, press=self.press)
+        return Layout(name=self.name, description=self.description, pose=pose, keys=keys, press=self.press,
+                      surface_margin_m=self.surface_margin_m)
 
     def half_extents(self) -> np.ndarray:
         """(n_keys, 2) half the width and height of each key's outline along the keyboard axes (m)."""
@@ -309,7 +313,7 @@ def mirror_layout(layout: Layout) -> Layout:
     keys = [k.model_copy(update=dict(x=-k.x)) for k in layout.keys]
     return Layout(name=f"{layout.name}-mirrored", description=layout.description,
                   pose=layout.pose.model_copy(update=dict(position_m=(px, -py, pz))), keys=keys,
-                  press=layout.press)
+                  press=layout.press, surface_margin_m=layout.surface_margin_m)
 
 
 def mirror_keyboard_xy(xy) -> np.ndarray:

@@ -24,7 +24,6 @@ CONDITIONS: tuple[str, ...] = ("mid-air", "surface")
 
 KEY_THICKNESS_M = 0.003  # keys span z in [-thickness, 0] of the keyboard frame: the top face is the plane
 SURFACE_THICKNESS_M = 0.02
-SURFACE_MARGIN_M = 0.25  # the desk reaches well beyond the keys: a hand cannot slip off its edge and under it
 MIDAIR_SOLREF = (-0.1, -0.01)  # direct stiffness (N/m) and damping (N s/m): no noticeable force
 MIDAIR_SOLIMP = (0.0001, 0.0001, 0.001, 0.5, 2.0)
 
@@ -93,7 +92,7 @@ def build_spec(layout: Layout, condition: Condition = "mid-air", arm: ArmConfig 
 
     if condition == "surface":
         outline = np.concatenate([k.outline() for k in layout.keys])
-        lo, hi = outline.min(0) - SURFACE_MARGIN_M, outline.max(0) + SURFACE_MARGIN_M
+        lo, hi = outline.min(0) - layout.surface_margin_m, outline.max(0) + layout.surface_margin_m
         centre, half = (lo + hi) / 2, (hi - lo) / 2
         g = kb.add_geom(name=C.SURFACE_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, contype=0,
                         conaffinity=C.KEYBOARD_CONAFFINITY,

@@ -64,7 +64,7 @@ class TrainConfig(BaseModel):
     noise: MotorNoise | None = None  # None: the actuator's own (MotorNoise.for_actuator)
     reward_step: float = -0.1
     # share of phrases that start anywhere in the joint ranges, motors anywhere in theirs (docs/training.md)
-    reset_spread: float = Field(0.5, ge=0, le=1)
+    reset_spread: float = Field(0.0, ge=0, le=1)
     obs_layout: ObsLayout = "v2"
     # keyboard geometry per phrase: (pitch, key size) scales of the layout (docs/training.md)
     keyboard_scales: tuple[tuple[float, float], ...] = TRAINING_KEYBOARDS
@@ -80,7 +80,7 @@ class TrainConfig(BaseModel):
     # SB3's default initial entropy coefficient of 1.0 pays so much entropy per step that the agent avoids
     # ending episodes; auto-tuned from here.
     ent_coef_init: float = Field(0.1, gt=0)
-    hidden: tuple[int, int] = (128, 128)  # as sample-efficient as 256 x 256 in stage 1, 1.8x cheaper updates (docs/decisions.md)
+    hidden: tuple[int, int] = (256, 256)  # 128 x 128: as good in stage 1, 1.8x cheaper updates; stage 2 unproven (docs/decisions.md)
     checkpoint_every_s: float = Field(300.0, gt=0)
     log_every_steps: int = Field(5_000, gt=0)
     torch_threads: int = Field(1, gt=0)
