@@ -50,6 +50,7 @@ def _register() -> None:
     from vkbd.decode.cli import decode_command
     from vkbd.lm.cli import lm_app
     from vkbd.sweep.cli import sweep_command
+    from vkbd.compare.cli import compare_command
 
     app.add_typer(layout_app, name="layout", help="Validate, compile (to MJCF) and draw keyboard layouts.")
     app.command("train", help="Train a typing policy (SAC, two-stage curriculum).")(train_command)
@@ -59,6 +60,7 @@ def _register() -> None:
     app.command("decode", help="Decode touch traces into text with the map-based decoder.")(decode_command)
     app.add_typer(lm_app, name="lm", help="Build the language models the decoder uses.")
     app.command("sweep", help="Sweep key size, distance and tilt; simulate each variant (dask).")(sweep_command)
+    app.command("compare", help="Is keyboard B better than A? Paired differences, verdicts, report (dask).")(compare_command)
 
 
 _register()

@@ -11,9 +11,8 @@ from vkbd.layout.schema import Layout
 BUILTIN_PHRASES = Path(__file__).resolve().parent.parent / "data" / "phrases.txt"
 
 
-def read_phrases(path: str | Path, layout: Layout, lowercase: bool = False,
-                 skip_unsupported: bool = False) -> tuple[list[str], list[int], list[str]]:
-    """Returns (phrases, their 1-based line numbers, warnings). Blank lines are ignored."""
+def phrase_lines(path: str | Path, lowercase: bool = False) -> list[tuple[int, str]]:
+    """(1-based line number, phrase) of every non-blank line, whitespace collapsed; no layout checks."""
     path = Path(path)
     if not path.is_file():
         raise VkbdError(f"{path}: phrases file not found")
@@ -24,15 +23,24 @@ def read_phrases(path: str | Path, layout: Layout, lowercase: bool = False,
         text = raw.decode("utf-8-sig")  # a byte-order mark (Windows editors) is not part of the first phrase
     except UnicodeDecodeError as exc:
         raise VkbdError(f"{path}: not UTF-8 text (byte {exc.start})") from None
-    chars = layout.chars
-    phrases, lines, bad = [], [], defaultdict(list)
-    skipped = 0
+    out = []
     for n, line in enumerate(text.splitlines(), 1):
         phrase = " ".join(line.split())
         if lowercase:
             phrase = phrase.lower()
-        if not phrase:
-            continue
+        if phrase:
+            out.append((n, phrase))
+    return out
+
+
+def read_phrases(path: str | Path, layout: Layout, lowercase: bool = False,
+                 skip_unsupported: bool = False) -> tuple[list[str], list[int], list[str]]:
+    """Returns (phrases, their 1-based line numbers, warnings). Blank lines are ignored."""
+    path = Path(path)
+    chars = layout.chars
+    phrases, lines, bad = [], [], defaultdict(list)
+    skipped = 0
+    for n, phrase in phrase_lines(path, lowercase):
         unsupported = sorted({c for c in phrase if c not in chars})
         if unsupported:
             for c in unsupported:
