@@ -25,7 +25,8 @@ def _key_map(ax, layout, values: dict[str, float], norm, cmap, title: str, fmt: 
         face = cmap(norm(v)) if np.isfinite(v) else "#dddddd"
         ax.add_patch(Polygon(key.outline(), closed=True, facecolor=face, edgecolor="black", linewidth=0.5))
         name = "space" if key.label == SPACE else key.label
-        ink = "white" if np.isfinite(v) and abs(norm(v) - 0.5) > 0.3 and (norm(v) > 0.5 or cmap.name != "Reds") else "black"
+        dark = np.isfinite(v) and (norm(v) > 0.6 if cmap.name == "Reds" else abs(norm(v) - 0.5) > 0.3)
+        ink = "white" if dark else "black"
         ax.text(key.x, key.y + 0.003, name, ha="center", va="center", fontsize=6, color=ink)
         if np.isfinite(v):
             ax.text(key.x, key.y - 0.004, format(v, fmt), ha="center", va="center", fontsize=5, color=ink)
