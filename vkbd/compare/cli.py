@@ -9,7 +9,7 @@ from typing import List, Optional
 import typer
 
 from vkbd.errors import VkbdError
-from vkbd.simulate.options import Hands, Lowercase, Repeats, Seed
+from vkbd.simulate.options import Hands, Lowercase, Repeats, Scheduler, Seed, Workers
 
 OUTPUTS = ("phrases.csv", "summary.csv", "keys.csv", "compare.json", "report.html")
 
@@ -28,9 +28,8 @@ def compare_command(
     seed: Seed = 0,
     lowercase: Lowercase = False,
     bootstrap: int = typer.Option(2000, "--bootstrap", help="bootstrap resamples of the paired 95 % intervals"),
-    scheduler: Optional[str] = typer.Option(
-        None, "--scheduler", metavar="tcp://HOST:8786", help="existing dask scheduler (default: a LocalCluster)"),
-    workers: int = typer.Option(0, "--workers", help="LocalCluster worker processes (0: one per core)"),
+    scheduler: Scheduler = None,
+    workers: Workers = 0,
     shard_size: int = typer.Option(32, "--shard-size", help="phrases per task"),
 ) -> None:
     """Simulate PHRASES on every keyboard with the same per-phrase noise; paired differences from the

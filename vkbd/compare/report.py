@@ -17,7 +17,7 @@ import pandas as pd
 from vkbd import provenance
 from vkbd.compare.analysis import METRICS, Comparison, signed
 from vkbd.files import sha256_of
-from vkbd.score.report import versions
+from vkbd.score.report import readiness_script, versions
 
 
 def provenances(cmp: Comparison) -> dict[tuple[str, str], dict]:
@@ -159,21 +159,6 @@ chance.</p>
 <p class="path">phrases: {e(str(cfg.phrases.resolve()))} (sha256 <code>{e(sha256_of(cfg.phrases))}</code>)</p>
 <h2>Versions</h2><table id="versions-table">{vers}</table>
 <p class="path">{e(provenance.command_line())}</p><p>Generated {e(when)}.</p>
-<script>
-/* Readiness marks for headless checks: figures decoded, table rows, page width. */
-window.addEventListener("load", function () {{
-  var imgs = Array.prototype.slice.call(document.images);
-  document.body.setAttribute("data-figures", String(imgs.length));
-  document.body.setAttribute("data-figures-decoded",
-    String(imgs.filter(function (i) {{ return i.complete && i.naturalWidth > 0; }}).length));
-  document.body.setAttribute("data-summary-rows", String(document.querySelectorAll("#summary-table tbody tr").length));
-  document.body.setAttribute("data-verdicts", String(document.querySelectorAll("#verdicts li").length));
-  document.body.setAttribute("data-scroll-width", String(document.documentElement.scrollWidth));
-  document.body.setAttribute("data-client-width", String(document.documentElement.clientWidth));
-  var wide = Array.prototype.slice.call(document.querySelectorAll(".scroll")).filter(function (d) {{
-    return d.scrollWidth > d.clientWidth + 1; }});
-  document.body.setAttribute("data-clipped-tables", String(wide.length));
-}});
-</script>
+{readiness_script({'data-summary-rows': '#summary-table tbody tr', 'data-verdicts': '#verdicts li'})}
 </body></html>
 """

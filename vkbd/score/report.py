@@ -119,6 +119,26 @@ def _table(df, table_id: str, formats: dict[str, str]) -> str:
             + "".join(body) + "</tbody></table></div>")
 
 
+def readiness_script(counts: dict[str, str]) -> str:
+    """The page's marks for headless checks, set on <body> once loaded: figures and figures decoded, the
+    number of elements per CSS selector in `counts` (attribute -> selector), page width, clipped tables."""
+    rows = "".join(f"  document.body.setAttribute({json.dumps(a)}, String(document.querySelectorAll({json.dumps(sel)}).length));\n"
+                   for a, sel in counts.items())
+    return ("<script>\n/* Readiness marks for headless checks: figures decoded, element counts, page width. */\n"
+            'window.addEventListener("load", function () {\n'
+            "  var imgs = Array.prototype.slice.call(document.images);\n"
+            '  document.body.setAttribute("data-figures", String(imgs.length));\n'
+            '  document.body.setAttribute("data-figures-decoded",\n'
+            "    String(imgs.filter(function (i) { return i.complete && i.naturalWidth > 0; }).length));\n"
+            + rows +
+            '  document.body.setAttribute("data-scroll-width", String(document.documentElement.scrollWidth));\n'
+            '  document.body.setAttribute("data-client-width", String(document.documentElement.clientWidth));\n'
+            '  var wide = Array.prototype.slice.call(document.querySelectorAll(".scroll")).filter(function (d) {\n'
+            "    return d.scrollWidth > d.clientWidth + 1; });\n"
+            '  document.body.setAttribute("data-clipped-tables", String(wide.length));\n'
+            "});\n</script>")
+
+
 def to_html(result: ScoreResult) -> str:
     e = html.escape
     keys, stalls, head_text = design_summary(result)
@@ -196,21 +216,6 @@ so these phrases' IKI is not typing speed. The median beside the mean shows how 
 <p>Layout: {e(layout_name)} <span class="path">{e(result.layout_file)}</span> (sha256 <code>{e(result.layout_sha256)}</code>)</p>
 <h2>Versions</h2><table id="versions-table">{vers}</table>
 <p class="path">{e(result.command)}</p><p>Generated {e(when)}.</p>
-<script>
-/* Readiness marks for headless checks: figures decoded, table rows, tables present, page width. */
-window.addEventListener("load", function () {{
-  var imgs = Array.prototype.slice.call(document.images);
-  document.body.setAttribute("data-figures", String(imgs.length));
-  document.body.setAttribute("data-figures-decoded",
-    String(imgs.filter(function (i) {{ return i.complete && i.naturalWidth > 0; }}).length));
-  document.body.setAttribute("data-table-rows", String(document.querySelectorAll("#score-table tbody tr").length));
-  document.body.setAttribute("data-key-rows", String(document.querySelectorAll("#keys-table tbody tr").length));
-  document.body.setAttribute("data-scroll-width", String(document.documentElement.scrollWidth));
-  document.body.setAttribute("data-client-width", String(document.documentElement.clientWidth));
-  var wide = Array.prototype.slice.call(document.querySelectorAll(".scroll")).filter(function (d) {{
-    return d.scrollWidth > d.clientWidth + 1; }});
-  document.body.setAttribute("data-clipped-tables", String(wide.length));
-}});
-</script>
+{readiness_script({'data-table-rows': '#score-table tbody tr', 'data-key-rows': '#keys-table tbody tr'})}
 </body></html>
 """

@@ -18,6 +18,10 @@ Repeats = Annotated[int, typer.Option("--repeats", help="simulate each phrase K 
 Seed = Annotated[int, typer.Option("--seed", help="random seed: the same seed gives the same traces")]
 Lowercase = Annotated[bool, typer.Option("--lowercase", help="fold phrases to lower case first")]
 SkipUnsupported = Annotated[bool, typer.Option("--skip-unsupported", help="skip phrases the layout cannot type")]
+# the dask set-up of the commands that run on a cluster (`vkbd sweep`, `vkbd compare`)
+Scheduler = Annotated[Optional[str], typer.Option(
+    "--scheduler", metavar="tcp://HOST:8786", help="existing dask scheduler (default: a LocalCluster)")]
+Workers = Annotated[int, typer.Option("--workers", help="LocalCluster worker processes (0: one per core)")]
 
 
 def check_hands_repeats(hands: int, repeats: int) -> None:

@@ -9,7 +9,8 @@ from typing import List, Optional
 import typer
 
 from vkbd.errors import VkbdError
-from vkbd.simulate.options import Condition, Hands, Lowercase, PolicyDir, Repeats, Seed, SkipUnsupported
+from vkbd.simulate.options import (Condition, Hands, Lowercase, PolicyDir, Repeats, Scheduler, Seed, SkipUnsupported,
+                                   Workers)
 
 
 def sweep_command(
@@ -27,9 +28,8 @@ def sweep_command(
     seed: Seed = 0,
     decoder_params: Optional[Path] = typer.Option(
         None, "--decoder-params", metavar="P.json", help="also decode the touches and report CER_corr"),
-    scheduler: Optional[str] = typer.Option(
-        None, "--scheduler", metavar="tcp://HOST:8786", help="existing dask scheduler (default: a LocalCluster)"),
-    workers: int = typer.Option(0, "--workers", help="LocalCluster worker processes (0: one per core)"),
+    scheduler: Scheduler = None,
+    workers: Workers = 0,
     shard_size: int = typer.Option(8, "--shard-size", help="phrases per task"),
     resume: bool = typer.Option(False, "--resume", help="continue the sweep in -o from its finished tasks"),
     lowercase: Lowercase = False,
