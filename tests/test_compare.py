@@ -132,7 +132,7 @@ def self_comparison(tmp_path_factory):
     phrases = _phrases(d, "ab", "hi", "Ce", "ok", "ne")
     out = d / "out"
     proc = run_cli("compare", LAYOUT, copy, phrases, "--repeats", "2", "--workers", "2",
-                   "--shard-size", "2", "--bootstrap", "500", "-o", out)
+                   "--shard-size", "2", "--bootstrap", "500", "-o", out, timeout=900)
     return proc, out, phrases, copy
 
 
