@@ -63,21 +63,50 @@ def assert_user_error(proc, *fragments):
         assert f in proc.stderr, (f, proc.stderr)
 
 
+def export_untrained_policy(directory: Path, condition: str = "mid-air") -> Path:
+    """An untrained actor exported exactly as `vkbd train` exports a shipped policy: observation v2, the
+    default (second-order) arm record, its actuator's noise, the metadata writer of vkbd.train."""
+    import torch
+
+    from vkbd.policy.actor import Actor
+    from vkbd.policy.io import save_policy
+    from vkbd.train.metadata import policy_metadata
+    from vkbd.train.sac import TrainConfig
+
+    torch.manual_seed(0)
+    cfg = TrainConfig(condition=condition)
+    task = cfg.task(2)
+    stages = {"1": {"steps": 0, "tolerance_m": 0.0125, "success_rate": 0.0, "converged": False, "wall_s": 0.0},
+              "2": {"steps": 0, "tolerance_m": 0.0, "success_rate": 0.0, "wall_s": 0.0}}
+    meta = policy_metadata(config=cfg.model_dump(mode="json"), condition=condition, layout_name="dudley2019-hex",
+                           arm=cfg.arm, task=task, hidden=cfg.hidden, stages=stages, wall_s=0.0, seed=cfg.seed,
+                           ent_coef=cfg.ent_coef_init)
+    actor = Actor(meta["obs_dim"], meta["act_dim"], tuple(meta["hidden"]))
+    return save_policy(directory, actor.state_dict(), meta)
+
+
 @pytest.fixture(scope="session")
 def random_policy(tmp_path_factory):
-    """An untrained actor exported like a real one: exercises loading and simulation mechanics, not quality."""
+    """An untrained mid-air policy of the kind that ships (see `export_untrained_policy`): exercises loading
+    and simulation mechanics on the shipped set-up, not quality."""
+    return export_untrained_policy(tmp_path_factory.mktemp("policy") / "random-mid-air")
+
+
+@pytest.fixture(scope="session")
+def legacy_policy(tmp_path_factory):
+    """An untrained policy as the first vkbd wrote them (format 1: observation v1 of 24 values, no arm
+    record, so the old joint damping and the paper's instant motors): only for tests of loading old policies."""
     import torch
 
     from vkbd.policy.actor import Actor
     from vkbd.policy.io import save_policy
 
     torch.manual_seed(0)
-    actor = Actor()
-    out = tmp_path_factory.mktemp("policy") / "random-mid-air"
+    out = tmp_path_factory.mktemp("policy") / "legacy-mid-air"
     meta = {"format": "vkbd-policy/1", "condition": "mid-air", "layout": "dudley2019-hex", "obs_dim": 24,
             "act_dim": 7, "hidden": [256, 256], "stages": {"2": {"tolerance_m": 0.0}},
             "noise": {"signal_sd": 0.1, "constant_sd": 0.02}, "control_dt_s": 0.02}
-    save_policy(out, actor.state_dict(), meta)
+    save_policy(out, Actor(24).state_dict(), meta)
     return out
 
 

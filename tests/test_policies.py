@@ -74,12 +74,35 @@ def test_loading_checks_condition_and_integrity(tmp_path):
         load_policy(tmp_path)
 
 
+def test_the_test_policy_is_exported_like_the_shipped_ones(random_policy):
+    """The untrained policy the simulate, sweep and CLI tests use has the shipped policies' set-up."""
+    from vkbd.env.noise import MotorNoise
+    from vkbd.policy.io import BEHAVIOUR_FIELDS
+
+    test, shipped = load_policy(random_policy), load_policy(shipped_policy_dir("mid-air"))
+    assert set(test.metadata) == set(shipped.metadata) - {"parent_command", "snapshot"}  # those two: optional
+    for field in set(BEHAVIOUR_FIELDS) - {"noise"}:
+        assert test.metadata[field] == shipped.metadata[field], field
+    assert test.arm().motor.actuator == "second-order" and test.obs_layout == "v2"
+    assert MotorNoise(**test.metadata["noise"]) == MotorNoise.for_actuator("second-order")
+
+
+def test_an_old_policy_loads_and_types_with_the_set_up_it_was_trained_on(legacy_policy):
+    """A format-1 policy (observation v1, no arm record) still simulates: the old damping, instant motors."""
+    from vkbd.model.arm import INSTANT, LEGACY_DAMPING
+
+    pol = load_policy(legacy_policy, "mid-air")
+    assert pol.obs_layout == "v1" and pol.arm().damping == LEGACY_DAMPING and pol.arm().motor == INSTANT
+    touches, table = simulate(default_layout(), ["ab"], legacy_policy, SimConfig(condition="mid-air", workers=1))
+    assert len(table) == 1 and set(touches["hand"]) <= {"left", "right"}
+
+
 def test_policy_remembers_the_arm_it_was_trained_with(tmp_path):
     from vkbd.model.arm import INSTANT, LEGACY_DAMPING, ArmConfig
     from vkbd.policy.actor import Actor
     from vkbd.policy.io import LoadedPolicy
 
-    legacy = LoadedPolicy(Actor(), {"condition": "mid-air"}, tmp_path)
+    legacy = LoadedPolicy(Actor(24), {"condition": "mid-air"}, tmp_path)
     assert legacy.arm().damping == LEGACY_DAMPING != ArmConfig().damping
     assert legacy.arm().motor == INSTANT and legacy.obs_layout == "v1"  # no motor field: the paper's motors
     recorded = LoadedPolicy(Actor(), {"condition": "mid-air", "arm": {"damping": [2.0] * 7}}, tmp_path)

@@ -97,7 +97,7 @@ def test_a_phrase_does_not_depend_on_its_neighbours_batch_or_workers(random_poli
     alone, _ = simulate(lay, phrases[:20], random_policy, SimConfig(condition="mid-air", seed=3, workers=1))
     full, _ = simulate(lay, phrases, random_policy, SimConfig(condition="mid-air", seed=3, workers=workers))
     first = full[full.phrase_id < 20].reset_index(drop=True)
-    assert len(alone) > 100
+    assert len(alone) > 50  # enough touches to compare (an untrained arm registers a third of the characters)
     pd.testing.assert_frame_equal(first[cols], alone[cols])
 
 

@@ -1,6 +1,6 @@
 """`vkbd sweep`: grid parsing, variants, and real dask execution (LocalClusters of worker processes).
 
-Simulation uses an untrained policy (conftest's `random_policy`): these tests are about planning,
+Simulation uses an untrained policy of the shipped kind (conftest's `random_policy`): these tests are about planning,
 execution, retries and resume, not typing quality; it rarely hits keys, so phrases are 2-3 characters.
 Each test that needs a cluster gets its own, and faults are injected, not timed: a worker plugin kills
 the worker that starts the first task, a result store raises KeyboardInterrupt after its second record.

@@ -94,19 +94,13 @@ def test_exported_metadata_records_what_reproduces_the_policy(tmp_path):
     lambda m: m["arm"]["motor"].update(actuator="instant"),
     lambda m: m["noise"].update(constant_sd=0.0),
     lambda m: m.update(control_dt_s=0.01),
-    lambda m: m.update(obs_layout="v2"),
+    lambda m: m.update(obs_layout="v1"),
 ])
 def test_editing_behaviour_fields_of_a_policy_is_refused(tmp_path, random_policy, edit):
     src = tmp_path / "p"
     shutil.copytree(random_policy, src)
     meta = json.loads((src / "metadata.json").read_text())
-    meta.setdefault("arm", {"damping": [0.5] * 7, "motor": {"actuator": "second-order"}})
-    meta.setdefault("obs_layout", "v1")
-    from vkbd.policy.io import behaviour_sha256
-
-    meta["behaviour_sha256"] = behaviour_sha256(meta)
-    (src / "metadata.json").write_text(json.dumps(meta))
-    load_policy(src)  # consistent: loads
+    load_policy(src)  # as exported: loads
     edit(meta)
     (src / "metadata.json").write_text(json.dumps(meta))
     with pytest.raises(VkbdError, match="edited after training"):

@@ -1,7 +1,8 @@
 """The actor of a trained SAC policy, without SB3 or pickle: weights in safetensors, metadata in JSON.
 
 Same network as SB3's SAC actor (two 256-unit ReLU layers, a mean and a log-std head, tanh squash),
-so the exported weights are SB3's own. It stays stochastic at inference, as the paper does.
+so the exported weights are SB3's own. It stays stochastic at inference, as the paper does. The defaults
+are the shipped policies' shape: observation v2 (41 values, `vkbd.env.core.OBS_SIZES`), 7 motors.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0
 
 
 class Actor(nn.Module):
-    def __init__(self, obs_dim: int = 24, act_dim: int = 7, hidden: tuple[int, ...] = (256, 256)):
+    def __init__(self, obs_dim: int = 41, act_dim: int = 7, hidden: tuple[int, ...] = (256, 256)):
         super().__init__()
         layers, last = [], obs_dim
         for h in hidden:
