@@ -1,8 +1,11 @@
+import re
+
 import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from conftest import ROOT
 from vkbd.env.core import HALF_EXTENT_SCALE, OBS_SIZE, OBS_SIZES, QVEL_SCALE, TaskConfig
 from vkbd.env.curriculum import Curriculum, CurriculumConfig, stage1_curriculum, stage2_curriculum
 from vkbd.env.noise import MotorNoise
@@ -216,14 +219,26 @@ def test_vec_env_steps_and_reports_terminal_observations():
     assert dones > 0 and np.all(np.isfinite(obs))
 
 
-def test_registered_with_gymnasium():
+def documented_noise(motors: str) -> MotorNoise:
+    """The motor noise docs/environment.md states for `motors` ("second-order motors", "instant motors")."""
+    text = (ROOT / "docs" / "environment.md").read_text(encoding="utf-8")
+    m = re.search(rf"- {motors}[^\n]*?σ_s = ([0-9.]+), σ_c = ([0-9.]+)", text)
+    assert m, f"docs/environment.md states no noise for {motors}"
+    return MotorNoise(signal_sd=float(m[1]), constant_sd=float(m[2]))
+
+
+def test_registered_with_gymnasium_with_the_documented_noise():
     import gymnasium as gym
 
-    import vkbd.env  # noqa: F401  (registers)
+    from vkbd.env import ENV_ID
 
-    env = gym.make("vkbd/Typing-v0", condition="surface")
+    env = gym.make(ENV_ID, condition="surface")
     obs, _ = env.reset(seed=0)
-    assert obs.shape == (OBS_SIZE,)
+    assert obs.shape == (OBS_SIZE,) and ENV_ID == "vkbd/Typing-v1"
+    task, arm = env.unwrapped.task, env.unwrapped.batch.arm
+    assert arm.motor.actuator == "second-order" and task.obs_layout == "v2"
+    assert task.noise == MotorNoise.for_actuator("second-order") == documented_noise("second-order motors")
+    assert MotorNoise.for_actuator("instant") == documented_noise("instant motors")
     env.close()
 
 

@@ -2,6 +2,6 @@
 
 from vkbd.env.typing_env import ENV_ID, TypingEnv, register
 
-register()  # gymnasium.make("vkbd/Typing-v0") works once vkbd.env is imported
+register()  # gymnasium.make(ENV_ID) works once vkbd.env is imported
 
 __all__ = ["ENV_ID", "TypingEnv", "register"]

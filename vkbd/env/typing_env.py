@@ -38,6 +38,12 @@ step returns the terminal observation; the next target appears from the followin
 ## Arguments
 `layout`, `condition` (`mid-air` | `surface`), `task` (TaskConfig: stage, noise, rewards), `corpus`
 (stage-2 text), `seed`.
+
+## Version history
+- v1: observation `v2` (41 values), second-order muscle-like motors with their own motor noise
+  (`MotorNoise.for_actuator("second-order")`, docs/environment.md), the literature's joint damping.
+- v0: observation `v1` (the paper's 24 values), instant torque motors with the paper-style noise, the first
+  policies' joint damping.
 """
 
 from __future__ import annotations
@@ -51,7 +57,7 @@ from vkbd.env.stimuli import CorpusPassages, RandomKeys, load_corpus
 from vkbd.layout.schema import Layout
 from vkbd.model import constants as C
 
-ENV_ID = "vkbd/Typing-v0"
+ENV_ID = "vkbd/Typing-v1"  # bumped when observation, motors or noise change (see Version history)
 
 
 def observation_space(obs_layout: str = "v2") -> gym.spaces.Box:
