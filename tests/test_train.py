@@ -1,6 +1,5 @@
 """Training: the loop, checkpoints and exact resume, the run lock, option checks, metadata. Not quality."""
 
-import inspect
 import json
 import shutil
 
@@ -202,6 +201,9 @@ def test_stage1_stops_at_convergence():
 
 
 def test_stage2_from_the_stage1_checkpoint_of_another_run(tmp_path):
+    import torch
+    from safetensors.torch import load_file
+
     Run(small_config(tmp_path, stages=[1]), resume=False).execute()
     cfg = small_config(tmp_path, "run2", stages=[2], init_from=str(tmp_path / "run"), condition="surface")
     run = Run(cfg, resume=False)
@@ -211,6 +213,10 @@ def test_stage2_from_the_stage1_checkpoint_of_another_run(tmp_path):
     assert meta["stages"]["1"]["run"] == str(tmp_path / "run") and meta["stages"]["1"]["steps"] == 1600
     best = load_policy(tmp_path / "run2" / "best-policy", "surface").metadata  # best-so-far snapshot
     assert best["stages"]["2"]["snapshot"] is True and best["stages"]["2"]["steps"] <= 800
+    # its 800 steps lie within the critic warm-up: the critics learned, the actor stayed as stage 1 left it
+    assert run.cfg.critic_warmup_steps > 800 and run.model.num_timesteps > 1600 + cfg.learning_starts
+    stage1, stage2 = (load_file(str(tmp_path / r / "policy" / "actor.safetensors")) for r in ("run", "run2"))
+    assert all(torch.equal(stage1[k], stage2[k]) for k in stage1)
 
 
 def test_critic_targets_are_bounded_by_the_largest_return(tmp_path):
@@ -219,7 +225,7 @@ def test_critic_targets_are_bounded_by_the_largest_return(tmp_path):
     run = Run(small_config(tmp_path, stages=[2]), resume=False)
     run.build_model(2)
     model = run.model
-    assert model.critic_target.q_max == 10.0 and model.critic.q_max is None
+    assert run.critic_bound.q_max == 10.0
     obs, act = torch.randn(64, 41), torch.rand(64, 7) * 2 - 1
     with torch.no_grad():
         for p in model.critic_target.parameters():
@@ -231,17 +237,33 @@ def test_critic_targets_are_bounded_by_the_largest_return(tmp_path):
     assert all(q.max() <= 10.0 for q in bounded) and torch.equal(bounded[0], unbounded.clamp(max=10.0))
 
 
-def test_the_sb3_extension_points_we_rely_on_are_unchanged():
-    """Fails loudly if stable-baselines3 changes what vkbd.train.sac builds on."""
-    from stable_baselines3 import SAC
-    from stable_baselines3.common.policies import BasePolicy, ContinuousCritic
-    from stable_baselines3.sac.policies import SACPolicy
+def test_sac_bootstraps_from_the_bounded_target_and_counts_updates_where_sb3_compat_reads_them(tmp_path):
+    """The two things vkbd relies on inside SB3's SAC: its update bootstraps through `critic_target`
+    (so the bound applies) and it keeps the update count where vkbd.train.sb3_compat reads and writes it."""
+    from vkbd.train.sb3_compat import set_update_count, update_count
 
-    assert list(inspect.signature(SACPolicy.make_critic).parameters) == ["self", "features_extractor"]
-    assert list(inspect.signature(BasePolicy._update_features_extractor).parameters) == \
-        ["self", "net_kwargs", "features_extractor"]
-    assert list(inspect.signature(ContinuousCritic.forward).parameters) == ["self", "obs", "actions"]
-    assert "critic_target" in inspect.getsource(SAC.train)  # the bootstrapped target uses critic_target
+    run = Run(small_config(tmp_path), resume=False)
+    run.build_model(1)
+    model = run.model
+    calls = []
+    model.critic_target.register_forward_hook(lambda *_: calls.append(1))
+    model.learn(total_timesteps=600, reset_num_timesteps=False)
+    logged = model.logger.name_to_value["train/n_updates"]
+    assert update_count(model) == logged == len(calls) > 0  # one bootstrapped target per update
+    set_update_count(model, 1000)
+    model.learn(total_timesteps=40, reset_num_timesteps=False)
+    assert model.logger.name_to_value["train/n_updates"] == 1000 + 40 // 4 == update_count(model)
+
+
+def test_each_stage_starts_from_a_reset_of_its_own_env(tmp_path, monkeypatch):
+    from vkbd.train.vec_env import TypingVecEnv
+
+    resets = []
+    original = TypingVecEnv.reset
+    monkeypatch.setattr(TypingVecEnv, "reset", lambda self: (resets.append(self.batch.task.stage), original(self))[1])
+    cfg = small_config(tmp_path).model_copy(update={"steps": {1: 200, 2: 200}})
+    Run(cfg, resume=False).execute()
+    assert resets == [1, 2]
 
 
 def test_train_from_nothing_exports_a_policy_that_simulate_loads(tmp_path):

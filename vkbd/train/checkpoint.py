@@ -22,6 +22,7 @@ import torch
 from stable_baselines3 import SAC
 
 from vkbd.errors import VkbdError
+from vkbd.train.sb3_compat import set_update_count, update_count
 
 COMPLETE = "COMPLETE"
 _BUFFER_FIELDS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
@@ -71,7 +72,7 @@ def save_checkpoint(run: Path, model: SAC, state: dict) -> None:
     rb = model.replay_buffer
     np.savez(tmp / "replay.npz", **{f: getattr(rb, f) for f in _BUFFER_FIELDS},
              pos=np.array(rb.pos), full=np.array(rb.full))
-    state = dict(state, num_timesteps=int(model.num_timesteps), n_updates=int(model._n_updates))
+    state = dict(state, num_timesteps=int(model.num_timesteps), n_updates=update_count(model))
     (tmp / "state.json").write_text(json.dumps(state, indent=2))
     (tmp / COMPLETE).write_text("")
     shutil.rmtree(old, ignore_errors=True)
@@ -98,7 +99,7 @@ def load_checkpoint(ckpt: Path, model: SAC, with_buffer: bool = True) -> dict:
                 getattr(rb, name)[...] = z[name]
             rb.pos, rb.full = int(z["pos"]), bool(z["full"])
         model.num_timesteps = state["num_timesteps"]
-        model._n_updates = state["n_updates"]  # SB3 keeps the update count only here
+        set_update_count(model, state["n_updates"])
     return state
 
 

@@ -9,8 +9,9 @@ Throughput: N arms step in one process (`TypingVecEnv`), and SAC takes `gradient
 vector step of N env steps (update-to-data ratio gradient_steps / N) instead of one per env step
 (benchmarks/train_throughput.py).
 
-SB3 is extended only through its public extension points: a policy class whose `make_critic` builds a
-critic that can bound its values (the target critic), and a callback.
+SB3 is extended only through public points: a callback, and a torch forward hook on its target critic
+(`model.critic_target`) that bounds the bootstrapped values. The one private attribute a resume needs
+(the update count) is read and written in vkbd.train.sb3_compat only.
 """
 
 from __future__ import annotations
@@ -25,8 +26,6 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.policies import ContinuousCritic
-from stable_baselines3.sac.policies import SACPolicy
 
 from vkbd.env.core import ObsLayout, TaskConfig
 from vkbd.env.curriculum import Curriculum
@@ -35,6 +34,7 @@ from vkbd.env.typing_env import make_batch, make_curriculum
 from vkbd.errors import VkbdError
 from vkbd.layout import load_layout
 from vkbd.model.arm import ArmConfig
+from vkbd.model.reach import check_reach
 from vkbd.paths import default_layout_path
 from vkbd.policy.actor import actor_state_from_sb3
 from vkbd.policy.io import save_policy
@@ -94,26 +94,21 @@ class TrainConfig(BaseModel):
                           obs_layout=self.obs_layout, keyboard_scales=self.keyboard_scales)
 
 
-# ---- the one SB3 extension: a target critic bounded by the largest return --------------------------
+# ---- the target critic bounded by the largest return ----------------------------------------------
 
-class BoundedCritic(ContinuousCritic):
-    """SB3's twin critic; with `q_max` set (on the target critic), its values are clamped to it.
+class CriticBound:
+    """Clamps the target critic's values to `q_max` (a forward hook on `model.critic_target`).
 
     No return can exceed the largest reward an episode can earn, yet without the bound the target critic
     drifted above it in stage 2, and each drift ended in a collapse of the policy (docs/decisions.md).
     """
 
-    q_max: float | None = None
+    def __init__(self, critic: torch.nn.Module):
+        self.q_max: float | None = None
+        critic.register_forward_hook(self._clamp)
 
-    def forward(self, obs, actions):
-        qs = super().forward(obs, actions)
+    def _clamp(self, module, inputs, qs):
         return qs if self.q_max is None else tuple(q.clamp(max=self.q_max) for q in qs)
-
-
-class BoundedSACPolicy(SACPolicy):
-    def make_critic(self, features_extractor=None) -> BoundedCritic:
-        kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
-        return BoundedCritic(**kwargs).to(self.device)
 
 
 # ---- progress, log, curriculum ----------------------------------------------------------------
@@ -131,7 +126,7 @@ class StageCallback(BaseCallback):
         run = self.run
         cur = run.batch.curriculum
         step = run.stage_steps()
-        run.set_actor_frozen(run.stage != run.cfg.stages[0] and step < run.cfg.critic_warmup_steps)
+        run.set_actor_frozen(run.critic_warmup_due(step))
         if cur.update(step):
             run.log_event(f"tolerance -> {cur.tolerance * 1000:.1f} mm")
         if step - self.last_log >= run.cfg.log_every_steps:
@@ -172,7 +167,7 @@ class Run:
         self.progress = progress
         self.parent_command = parent_command
         self.task_id = None
-        self.layout = load_layout(cfg.layout)
+        self.layout = load_layout(cfg.layout, checks=[check_reach])
         self.state: dict = {"stage_index": 0, "stage_start": 0, "stage_done": {}, "wall_s": 0.0,
                             "curriculum": {}, "config": cfg.model_dump(mode="json")}
         self.converged = False
@@ -188,6 +183,7 @@ class Run:
             self._reopen_last_stage()
         self.stage = cfg.stages[self.state["stage_index"]] if self.state["stage_index"] < len(cfg.stages) else None
         self.model: SAC | None = None
+        self.critic_bound: CriticBound | None = None
         self.batch = None
 
     def _reopen_last_stage(self) -> None:
@@ -212,6 +208,11 @@ class Run:
 
     def wall_s(self) -> float:
         return self.wall0 + time.monotonic() - self.t0
+
+    def critic_warmup_due(self, step: int) -> bool:
+        """Every stage after stage 1 starts from networks fitted to the previous stage's reward (earlier in
+        this run, or in the run `--init-from` names), so its first `critic_warmup_steps` warm the critics up."""
+        return self.stage != 1 and step < self.cfg.critic_warmup_steps
 
     def set_actor_frozen(self, frozen: bool) -> None:
         """Critic warm-up: the critics first learn the new stage's reward for the policy they have, before
@@ -290,17 +291,18 @@ class Run:
                                 arm=cfg.arm)
         env = TypingVecEnv(self.batch)
         if self.model is None:
-            self.model = SAC(BoundedSACPolicy, env, learning_rate=cfg.learning_rate, buffer_size=cfg.buffer_size,
+            self.model = SAC("MlpPolicy", env, learning_rate=cfg.learning_rate, buffer_size=cfg.buffer_size,
                              learning_starts=cfg.learning_starts, batch_size=cfg.batch_size, tau=cfg.tau,
                              gamma=cfg.gamma, train_freq=1, gradient_steps=cfg.gradient_steps,
                              ent_coef=f"auto_{cfg.ent_coef_init}", policy_kwargs=dict(net_arch=list(cfg.hidden)),
                              seed=seed, device="cpu", verbose=0)
+            self.critic_bound = CriticBound(self.model.critic_target)
         else:
-            # New stage: new reward, so a new replay buffer; networks and optimisers carry over.
-            self.model.set_env(env)
+            # New stage: new reward, so a new replay buffer; networks and optimisers carry over. set_env
+            # (force_reset) makes the next learn() start from a reset of the new env.
+            self.model.set_env(env, force_reset=True)
             self.model.replay_buffer.reset()
-            self.model._last_obs = None  # SB3 resets the env on the next learn() only when this is None
-        self.model.critic_target.q_max = task.make_task().max_return
+        self.critic_bound.q_max = task.make_task().max_return
 
     def execute(self) -> Path:
         """Train the remaining stages; returns the directory of the policy to ship."""
