@@ -83,12 +83,22 @@ BAD = [
 
 @pytest.mark.parametrize("data,fragments", BAD)
 def test_bad_layouts_are_rejected_with_a_message(data, fragments):
+    from vkbd.model.reach import check_reach
+
     with pytest.raises(VkbdError) as info:
-        parse_layout(data, "bad.json")
+        parse_layout(data, "bad.json", checks=[check_reach])
     msg = str(info.value)
     assert msg.startswith("bad.json: ")
     for f in fragments:
         assert f in msg, (f, msg)
+
+
+def test_the_arms_reach_is_checked_by_the_commands_that_put_an_arm_on_the_layout(tmp_path):
+    far = _key(small_layout(), 0, x=0.9)
+    assert parse_layout(far, "far.json").keys[0].x == 0.9  # the layout layer knows no arm
+    path = tmp_path / "far.json"
+    path.write_text(json.dumps(far))
+    assert_user_error(invoke("layout", "validate", path), "far.json: key 'a'", "beyond the arm's reach")
 
 
 def test_overlap_message_names_both_keys_and_the_depth():

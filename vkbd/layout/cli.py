@@ -7,15 +7,23 @@ from pathlib import Path
 import typer
 
 from vkbd.layout.io import load_layout
+from vkbd.layout.schema import Layout
 from vkbd.files import atomic_write, check_output
 
 layout_app = typer.Typer(no_args_is_help=True)
 
 
+def load_reachable(path: Path) -> Layout:
+    """The layout at `path`, refused (one line per key) if the arm cannot reach every key."""
+    from vkbd.model.reach import check_reach
+
+    return load_layout(path, checks=[check_reach])
+
+
 @layout_app.command("validate")
 def validate(layout: Path = typer.Argument(..., help="layout JSON file")) -> None:
     """Check a layout; prints one line per problem and exits 2 if there are any."""
-    lay = load_layout(layout)
+    lay = load_reachable(layout)
     typer.echo(f"{layout}: ok — {lay.name}, {len(lay.keys)} keys, min key-centre distance "
                f"{lay.min_center_distance() * 1000:.1f} mm")
 
@@ -29,7 +37,7 @@ def compile_(layout: Path = typer.Argument(..., help="layout JSON file"),
 
     check_condition(condition)
     check_output(output, "-o", [layout])
-    spec = build_spec(load_layout(layout), condition)  # type: ignore[arg-type]
+    spec = build_spec(load_reachable(layout), condition)  # type: ignore[arg-type]
     spec.compile()
     xml = spec.to_xml()
     with atomic_write(output) as fh:
@@ -44,7 +52,7 @@ def show(layout: Path = typer.Argument(..., help="layout JSON file"),
     from vkbd.layout.draw import save_layout_figure
 
     check_output(output, "-o", [layout])
-    save_layout_figure(load_layout(layout), output)
+    save_layout_figure(load_reachable(layout), output)
     typer.echo(f"wrote {output}")
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from pydantic import ValidationError
@@ -9,6 +10,9 @@ from pydantic import ValidationError
 from vkbd.errors import VkbdError
 from vkbd.files import read_json
 from vkbd.layout.schema import Key, Layout, RowBlock, structural_problems
+
+# A check that needs more than the layout (the arm's reach: vkbd.model.reach.check_reach); one line per problem.
+LayoutCheck = Callable[[Layout], list[str]]
 
 
 def _where(loc: tuple) -> str:
@@ -83,24 +87,21 @@ def layout_problems(data, source: str) -> tuple[Layout | None, list[str]]:
     return Layout.model_validate(data), []
 
 
-def parse_layout(data, source: str = "<layout>", check_arm_reach: bool = True) -> Layout:
-    """Validate a layout (every problem, one line each); with `check_arm_reach`, also refuse keys the arm
-    cannot reach. The reach check needs the arm model (and so MuJoCo); it is imported only here, so that
-    `import vkbd.layout` stays light."""
+def parse_layout(data, source: str = "<layout>", checks: Sequence[LayoutCheck] = ()) -> Layout:
+    """Validate a layout (every problem, one line each), then run `checks` on it. The layers above pass in
+    what needs their knowledge (the arm's reach), so that loading a layout imports nothing of theirs."""
     layout, problems = layout_problems(data, source)
-    if layout is not None and check_arm_reach:
-        from vkbd.model.reach import check_reach
-
-        problems = [f"{source}: {p}" for p in check_reach(layout)]
+    if layout is not None:
+        problems = [f"{source}: {p}" for check in checks for p in check(layout)]
     if problems:
         raise VkbdError("\n".join(problems))
     return layout  # type: ignore[return-value]
 
 
-def load_layout(path: str | Path, check_arm_reach: bool = True) -> Layout:
+def load_layout(path: str | Path, checks: Sequence[LayoutCheck] = ()) -> Layout:
     """Read a layout JSON file; raises VkbdError with one line per problem."""
     data = read_json(path, "layout file")
-    return parse_layout(data, str(path), check_arm_reach)
+    return parse_layout(data, str(path), checks)
 
 
 def default_layout() -> Layout:

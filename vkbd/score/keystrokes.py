@@ -18,6 +18,7 @@ import pandas as pd
 from vkbd import tables
 from vkbd.errors import VkbdError
 from vkbd.metrics import cer, mean_iki_ms, wpm
+from vkbd.score.dataset import Dataset
 
 REQUIRED = ["participant", "phrase_id", "stimulus", "transcribed", "press_ms"]
 OPTIONAL = ["release_ms", "key_label", "keycode", "condition", "dataset"]
@@ -30,9 +31,7 @@ BACKSPACE_KEYCODE = 8
 
 
 def read_keystrokes(path: Path, mapping: dict[str, str], users_condition: str | None):
-    """One keystroke log -> a per-phrase Dataset (see `vkbd.score.readers.Dataset`)."""
-    from vkbd.score.readers import Dataset
-
+    """One keystroke log -> a per-phrase Dataset."""
     df = tables.read_table(path, "keystroke log", tab=True, quoting=False)
     cols = list(df.columns)
     for old in mapping:

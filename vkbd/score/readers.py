@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import difflib
 import math
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +18,7 @@ from vkbd import provenance, tables
 from vkbd.errors import VkbdError
 from vkbd.metrics import cer, mean_iki_ms, wpm
 from vkbd.files import sha256_of
+from vkbd.score.dataset import Dataset
 
 TOUCH_REQUIRED = ["participant", "phrase_id", "stimulus", "touch_index", "t_ms", "key"]
 TOUCH_OPTIONAL = ["dataset", "condition", "repeat", "x_m", "y_m", "intended", "hand"]
@@ -30,29 +30,6 @@ SPACE = "space"
 # Columns of the per-phrase table every later stage works on.
 PHRASE_COLUMNS = ["dataset", "participant", "condition", "phrase_id", "repeat", "stimulus", "typed",
                   "duration_ms", "wpm", "cer", "iki_ms", "usable"]
-
-
-@dataclass
-class Dataset:
-    """One input file, reduced to per-phrase metrics (+ the touches when the file has them)."""
-
-    path: Path
-    role: str  # "model" or "users"
-    form: str  # "per-touch" or "per-phrase"
-    n_rows: int
-    sha256: str
-    phrases: pd.DataFrame  # PHRASE_COLUMNS; cer a fraction
-    touches: pd.DataFrame | None = None  # participant, condition, x_m, y_m, target, t_ms (per-touch only)
-    intervals: pd.DataFrame | None = None  # participant, condition, iki_ms: every successive interval
-    has_condition: bool = False
-    mapped: dict[str, str] = field(default_factory=dict)
-    warnings: list[str] = field(default_factory=list)
-    skipped_participants: list[str] = field(default_factory=list)
-    n_unusable_phrases: int = 0
-    provenance: dict | None = None  # what a vkbd trace file records (vkbd.provenance); None for user data
-
-    def conditions(self) -> list[str]:
-        return sorted(self.phrases["condition"].unique().tolist())
 
 
 def parse_map(items: list[str] | None) -> dict[str, str]:

@@ -72,7 +72,7 @@ def plan_sweep(cfg: SweepConfig) -> Plan:
     check_hands_repeats(cfg.hands, cfg.repeats)
     if cfg.shard_size < 1:
         raise VkbdError(f"--shard-size: expected at least 1 phrase per task, got {cfg.shard_size}")
-    base = load_layout(cfg.layout, check_arm_reach=False)  # only the variants have to be reachable
+    base = load_layout(cfg.layout)  # only the variants have to be reachable (vkbd.sweep.variants)
     phrases, _, warnings = read_phrases(cfg.phrases, base, lowercase=cfg.lowercase,
                                         skip_unsupported=cfg.skip_unsupported)
     policy_dir = cfg.policy or shipped_policy_dir(cfg.condition)
