@@ -22,7 +22,7 @@ from vkbd.layout import default_layout
 from vkbd.layout.schema import Layout
 from vkbd.paths import shipped_policy_dir
 from vkbd.policy.io import load_policy
-from vkbd.simulate.engine import run_batches
+from vkbd.simulate.engine import job_seed, run_batches
 from vkbd.simulate.hands import LEFT, RIGHT
 
 WIDTHS_MM = (15.0, 25.0, 35.0)
@@ -36,9 +36,10 @@ def two_targets(base: Layout, width_m: float, distance_m: float) -> Layout:
     return Layout(name=f"fitts-w{width_m * 1000:.0f}-d{distance_m * 1000:.0f}", pose=base.pose, keys=keys)
 
 
-def tap(policy, condition: str, layout: Layout, arms: int, taps: int, seed: int) -> tuple[list[float], int, int]:
+def tap(policy, layout: Layout, arms: int, taps: int, seed: int) -> tuple[list[float], int, int]:
     seq = np.array([i % 2 for i in range(taps)])  # a b a b ...
-    episodes = run_batches(layout, condition, policy, {RIGHT: [seq] * arms, LEFT: []}, seed)[RIGHT]
+    seeds = {RIGHT: [job_seed(seed, 0, a, RIGHT) for a in range(arms)], LEFT: []}
+    episodes = run_batches(layout, policy, {RIGHT: [seq] * arms, LEFT: []}, seeds)[RIGHT]
     times, errors, n = [], 0, 0
     for job in episodes:
         for k, ep in enumerate(job[2:], start=2):  # the first two taps start from the ready pose
@@ -65,8 +66,7 @@ def main() -> None:
     print(f"{'W mm':>5} {'D mm':>5} {'ID bit':>7} {'MT ms':>7} {'errors':>7}")
     for w in WIDTHS_MM:
         for d in DISTANCES_MM:
-            times, errors, n = tap(policy, args.condition, two_targets(base, w / 1000, d / 1000), args.arms,
-                                   args.taps, args.seed)
+            times, errors, n = tap(policy, two_targets(base, w / 1000, d / 1000), args.arms, args.taps, args.seed)
             index = math.log2(d / w + 1)
             mt = float(np.mean(times)) if times else float("nan")
             print(f"{w:5.0f} {d:5.0f} {index:7.2f} {mt:7.0f} {errors / max(n, 1):7.1%}")

@@ -24,8 +24,8 @@ from vkbd.env.core import TypingBatch
 from vkbd.layout import default_layout
 from vkbd.paths import shipped_policy_dir
 from vkbd.policy.io import load_policy
-from vkbd.simulate.engine import run_batches
-from vkbd.simulate.hands import LEFT, RIGHT, assign_hands
+from vkbd.simulate.engine import job_seed, run_batches
+from vkbd.simulate.hands import LEFT, RIGHT, plan_jobs
 from vkbd.simulate.phrases import BUILTIN_PHRASES, read_phrases
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "phrases" / "mackenzie-soukoreff-500.txt"
@@ -86,16 +86,14 @@ def measure(condition: str, phrases: list[str], hands: int, seed: int, events: d
     """Phase durations (mean, median), the single-peak share and the mean peak speed of one condition."""
     lay = default_layout()
     policy = load_policy(policies / condition if policies else shipped_policy_dir(condition), condition)
-    index = {k.label: i for i, k in enumerate(lay.keys)}
-    jobs = {RIGHT: [], LEFT: []}
-    for p in phrases:
-        labels = [lay.label_of(c) for c in p]
-        for hand in (RIGHT, LEFT):
-            seq = [index[l] for l, h in zip(labels, assign_hands(labels, lay, hands)) if h == hand]
-            if seq:
-                jobs[hand].append(np.array(seq))
+    jobs: dict = {RIGHT: [], LEFT: []}
+    seeds: dict = {RIGHT: [], LEFT: []}
+    for phrase_id, p in enumerate(phrases):
+        for hand, job in plan_jobs(lay, p, hands).jobs.items():
+            jobs[hand].append(job.keys)
+            seeds[hand].append(job_seed(seed, phrase_id, 0, hand))
     paths: dict = {}
-    episodes = run_batches(lay, condition, policy, jobs, seed, paths=paths)
+    episodes = run_batches(lay, policy, jobs, seeds, paths=paths)
     by_job: dict = defaultdict(dict)
     order: list = []
     for (bid, slot, serial, pos), ev in events.items():  # batches in the order they were created

@@ -43,7 +43,7 @@ def batched_physics(args) -> tuple[int, float]:
     TypingBatch.__init__ = recording
     items = [(i, 0, p) for i, p in enumerate(phrases)]
     t = time.perf_counter()
-    engine.simulate_chunk((layout, policy, SimConfig(condition=condition, workers=1), items, 0))
+    engine.simulate_chunk((layout, policy, SimConfig(condition=condition, workers=1), items))
     return sum(b.physics_steps for b in batches), time.perf_counter() - t
 
 

@@ -12,6 +12,7 @@ from vkbd.files import sha256_of
 from vkbd.simulate.summary import add_timeouts, n_stalled, stall_warning, summary_table
 from vkbd.errors import VkbdError
 from vkbd.layout import default_layout
+from vkbd.policy.io import load_policy
 from vkbd.simulate.engine import BETA, Episode, SimConfig, compose_touches, simulate
 from vkbd.simulate.hands import assign_hands
 from vkbd.simulate.phrases import read_phrases
@@ -210,7 +211,7 @@ def test_video_is_written_and_decodes(tmp_path, random_policy):
     imageio = pytest.importorskip("imageio.v2")
     from vkbd.simulate.video import render_phrase
 
-    path = render_phrase(default_layout(), "mid-air", random_policy, "ab", tmp_path / "v.mp4", max_seconds=1.0)
+    path = render_phrase(default_layout(), load_policy(random_policy), "ab", tmp_path / "v.mp4", max_seconds=1.0)
     frames = [f for f in imageio.get_reader(str(path))]
     assert len(frames) >= 10 and frames[0].shape == (240, 640, 3)
     assert np.std(frames[-1]) > 5  # not a blank frame

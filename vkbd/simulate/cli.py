@@ -53,6 +53,7 @@ def simulate_command(
 
     from vkbd.layout import load_layout
     from vkbd.model.compile import check_condition
+    from vkbd.model.reach import check_reach
     from vkbd.paths import default_layout_path, shipped_policy_dir
     from vkbd.policy.io import load_policy
     from vkbd.simulate.engine import SimConfig, simulate
@@ -66,7 +67,7 @@ def simulate_command(
     if video is not None and video.suffix != ".mp4":
         raise VkbdError(f"--video {video}: expected an .mp4 file name")
     layout_path = layout or default_layout_path()
-    lay = load_layout(layout_path)
+    lay = load_layout(layout_path, checks=[check_reach])
     builtin = phrases is None
     phrases_path = BUILTIN_PHRASES if builtin else phrases
     traces_path, phrases_out = _outputs(output, phrases_path, builtin)
@@ -88,7 +89,7 @@ def simulate_command(
     with Progress(TextColumn("simulating"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                   console=console) as progress:
         task = progress.add_task("phrases", total=len(texts) * repeats)
-        touches, table = simulate(lay, texts, policy_dir, cfg, progress=lambda n: progress.advance(task, n))
+        touches, table = simulate(lay, texts, pol, cfg, progress=lambda n: progress.advance(task, n))
     wall = time.monotonic() - t0
     prov = provenance.for_simulation(layout_path, lay.name, pol, seed)
     table = add_timeouts(table)
@@ -103,11 +104,10 @@ def simulate_command(
     if figures is not None:
         from vkbd.simulate.figures import write_figures
 
-        for path in write_figures(lay, touches, table, figures, condition=condition, policy_dir=policy_dir,
-                                  kde_word=kde_word, seed=seed):
+        for path in write_figures(lay, touches, table, figures, pol, kde_word=kde_word, seed=seed):
             typer.echo(f"wrote {path}")
     if video is not None:
         from vkbd.simulate.video import render_phrase
 
-        render_phrase(lay, condition, policy_dir, texts[0], video, seed=seed)
+        render_phrase(lay, pol, texts[0], video, seed=seed)
         typer.echo(f"wrote {video}")

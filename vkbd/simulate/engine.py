@@ -6,8 +6,9 @@ its state through the phrase and is frozen while the other hand moves, so the tw
 be simulated independently and their movement times interleaved afterwards. Many jobs step together in
 one batch per hand, with one batched policy forward per control step; chunks of phrases run in
 parallel processes. Each job draws all its randomness (reset pose, policy sampling, motor noise) from
-its own generator, seeded by (seed, phrase, repeat, hand), and the policy always runs on a batch of the
-same shape, so a phrase's trace depends neither on its neighbours nor on the batch size or worker count.
+its own generator, seeded by (seed, phrase, repeat, hand) (`job_seed`), and the policy always runs on a
+batch of the same shape, so a phrase's trace depends neither on its neighbours nor on the batch size or
+worker count. The condition is the policy's own: `simulate` checks it against the requested one once.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from vkbd.env.noise import MotorNoise
 from vkbd.env.stimuli import JobQueue
 from vkbd.layout.schema import SPACE, Layout, mirror_keyboard_xy, mirror_layout
 from vkbd.policy.io import LoadedPolicy, load_policy
-from vkbd.simulate.hands import LEFT, RIGHT, assign_hands
+from vkbd.simulate.hands import LEFT, RIGHT, plan_jobs
 
 BETA = 141.28 / 170.0  # hand-alternating / same-hand IKI ratio for non-touch-typists (Feit et al. 2016)
 CHUNK = 32  # (phrase, repeat) pairs per task
@@ -38,7 +39,7 @@ POLICY_ROWS = 2 * MAX_SLOTS  # the policy always sees this many rows (padded): s
 
 @dataclass(frozen=True)
 class SimConfig:
-    condition: str
+    condition: str  # what the policy must have been trained for
     hands: int = 2
     repeats: int = 1
     seed: int = 0
@@ -65,13 +66,18 @@ def policy_task(policy: LoadedPolicy) -> TaskConfig:
                       obs_layout=policy.obs_layout, **meta.get("task", {}))
 
 
-def run_batches(layout: Layout, condition: str, policy: LoadedPolicy, jobs: dict[str, list[np.ndarray]],
-                 seed: int, paths: dict[str, list[list]] | None = None,
-                 seeds: dict[str, list] | None = None) -> dict[str, list[list[Episode]]]:
-    """Type every job of both hands; returns, per hand and job, one Episode per character.
+def job_seed(seed: int, phrase_id: int, repeat: int, hand: str) -> tuple[int, int, int, int]:
+    """The seed of one job's generator: a hand's typing of a phrase depends on nothing else."""
+    return (seed, phrase_id, repeat, 0 if hand == RIGHT else 1)
 
-    `seeds[hand][j]` seeds job j's generator. With `paths`, also appends each job's fingertip position
-    (keyboard frame, x y z) every control step.
+
+def run_batches(layout: Layout, policy: LoadedPolicy, jobs: dict[str, list[np.ndarray]], seeds: dict[str, list],
+                paths: dict[str, list[list]] | None = None) -> dict[str, list[list[Episode]]]:
+    """Type every job of both hands, in the policy's condition; returns, per hand and job, one Episode per
+    character.
+
+    `seeds[hand][j]` seeds job j's generator (`job_seed`). With `paths`, also appends each job's fingertip
+    position (keyboard frame, x y z) every control step.
     """
     meta = policy.metadata
     task = policy_task(policy)
@@ -80,13 +86,13 @@ def run_batches(layout: Layout, condition: str, policy: LoadedPolicy, jobs: dict
     batches: dict[str, TypingBatch] = {}
     results: dict[str, list[list[Episode]]] = {}
     arm = policy.arm()
-    for h, (hand, seqs) in enumerate(jobs.items()):
+    for hand, seqs in jobs.items():
         results[hand] = [[None] * len(s) for s in seqs]  # type: ignore[list-item]
         if not seqs:
             continue
-        queue = JobQueue(seqs, seeds.get(hand) if seeds else None)
-        b = TypingBatch(layouts[hand], condition, min(MAX_SLOTS, len(seqs)), task, queue,
-                        _fixed_curriculum(tolerance), seed=seed * 7919 + h, arm=arm)
+        # every job reseeds the slot that types it, so the batch's own seed never draws anything
+        b = TypingBatch(layouts[hand], policy.condition, min(MAX_SLOTS, len(seqs)), task,
+                        JobQueue(seqs, seeds[hand]), _fixed_curriculum(tolerance), seed=0, arm=arm)
         for i in range(b.n):
             b.begin_phrase(i)
         batches[hand] = b
@@ -130,37 +136,33 @@ def run_batches(layout: Layout, condition: str, policy: LoadedPolicy, jobs: dict
 
 def simulate_chunk(args) -> tuple[list[dict], list[dict]]:
     """Simulate one chunk of (phrase_id, repeat, phrase) items; returns touch rows and phrase rows."""
-    layout, policy_dir, cfg, items, chunk_seed = args
+    layout, policy_dir, cfg, items = args
     torch.set_num_threads(1)
-    policy = load_policy(policy_dir, cfg.condition)
-    participant = f"{policy.name}/seed{cfg.seed}"
-    plans = []  # per item: labels, hands, and the job index of each character
+    policy = load_policy(policy_dir)  # `simulate` checked its condition
+    condition, participant = policy.condition, f"{policy.name}/seed{cfg.seed}"
+    plans = []  # per item: its plan and the job index of each hand
     jobs: dict[str, list[np.ndarray]] = {RIGHT: [], LEFT: []}
     seeds: dict[str, list] = {RIGHT: [], LEFT: []}
-    index = {k.label: i for i, k in enumerate(layout.keys)}
     for phrase_id, repeat, phrase in items:
-        labels = [layout.label_of(c) for c in phrase]
-        hands = assign_hands(labels, layout, cfg.hands)
+        plan = plan_jobs(layout, phrase, cfg.hands)
         job_of = {}
-        for hand in (RIGHT, LEFT):
-            pos = [j for j, hh in enumerate(hands) if hh == hand]
-            if pos:
-                job_of[hand] = (len(jobs[hand]), pos)
-                jobs[hand].append(np.array([index[labels[j]] for j in pos]))
-                seeds[hand].append((cfg.seed, phrase_id, repeat, 0 if hand == RIGHT else 1))
-        plans.append((phrase_id, repeat, phrase, labels, hands, job_of))
-    episodes = run_batches(layout, cfg.condition, policy, jobs, chunk_seed, seeds=seeds)
+        for hand, job in plan.jobs.items():
+            job_of[hand] = len(jobs[hand])
+            jobs[hand].append(job.keys)
+            seeds[hand].append(job_seed(cfg.seed, phrase_id, repeat, hand))
+        plans.append((phrase_id, repeat, phrase, plan, job_of))
+    episodes = run_batches(layout, policy, jobs, seeds)
     touch_rows, phrase_rows = [], []
-    for phrase_id, repeat, phrase, labels, hands, job_of in plans:
-        per_char: list[Episode] = [None] * len(labels)  # type: ignore[list-item]
-        for hand, (job, pos) in job_of.items():
-            for k, j in enumerate(pos):
+    for phrase_id, repeat, phrase, plan, job_of in plans:
+        per_char: list[Episode] = [None] * len(plan.labels)  # type: ignore[list-item]
+        for hand, job in job_of.items():
+            for k, j in enumerate(plan.jobs[hand].positions):
                 per_char[j] = episodes[hand][job][k]
-        touches = [dict(dataset=cfg.dataset, participant=participant, condition=cfg.condition, phrase_id=phrase_id,
+        touches = [dict(dataset=cfg.dataset, participant=participant, condition=condition, phrase_id=phrase_id,
                         repeat=repeat, stimulus=phrase, touch_index=n, **t)
-                   for n, t in enumerate(compose_touches(layout, labels, hands, per_char, cfg.beta))]
+                   for n, t in enumerate(compose_touches(layout, plan.labels, plan.hands, per_char, cfg.beta))]
         touch_rows += touches
-        phrase_rows.append(phrase_row(cfg.dataset, participant, cfg.condition, phrase_id, repeat, phrase, touches))
+        phrase_rows.append(phrase_row(cfg.dataset, participant, condition, phrase_id, repeat, phrase, touches))
     return touch_rows, phrase_rows
 
 
@@ -198,11 +200,14 @@ def phrase_row(dataset, participant, condition, phrase_id, repeat, stimulus, tou
                 iki_ms=metrics.mean_iki_ms(times))
 
 
-def simulate(layout: Layout, phrases: list[str], policy_dir, cfg: SimConfig, progress=None):
-    """Simulate every phrase `cfg.repeats` times; returns (touches, phrases) DataFrames."""
+def simulate(layout: Layout, phrases: list[str], policy: LoadedPolicy | str | os.PathLike, cfg: SimConfig,
+             progress=None):
+    """Simulate every phrase `cfg.repeats` times; returns (touches, phrases) DataFrames. A policy directory
+    is loaded and checked against `cfg.condition` here (a loaded policy was checked by whoever loaded it)."""
+    if not isinstance(policy, LoadedPolicy):
+        policy = load_policy(policy, cfg.condition)
     items = [(pid, r, p) for r in range(cfg.repeats) for pid, p in enumerate(phrases)]
-    chunks = [items[i:i + CHUNK] for i in range(0, len(items), CHUNK)]
-    tasks = [(layout, str(policy_dir), cfg, chunk, cfg.seed * 100_003 + c) for c, chunk in enumerate(chunks)]
+    tasks = [(layout, str(policy.directory), cfg, items[i:i + CHUNK]) for i in range(0, len(items), CHUNK)]
     workers = cfg.workers or min(len(tasks), os.cpu_count() or 1)
     outputs = []
     if workers <= 1:
@@ -227,25 +232,22 @@ def simulate(layout: Layout, phrases: list[str], policy_dir, cfg: SimConfig, pro
     return tdf, pdf
 
 
-def word_trajectories(layout: Layout, condition: str, policy_dir, word: str, repeats: int, seed: int = 0,
+def word_trajectories(layout: Layout, policy: LoadedPolicy, word: str, repeats: int, seed: int = 0,
                       hands: int = 2) -> np.ndarray:
     """Fingertip positions (keyboard frame, x y; left hand reflected back) while typing `word` `repeats` times."""
     from vkbd.errors import VkbdError
 
-    policy = load_policy(policy_dir, condition)
     bad = sorted({c for c in word if c not in layout.chars})
     if bad or not word:
         raise VkbdError(f"--kde-word {word!r}: the layout cannot type {', '.join(map(repr, bad)) or 'an empty word'}")
-    index = {k.label: i for i, k in enumerate(layout.keys)}
-    labels = [layout.label_of(c) for c in word]
-    hand_of = assign_hands(labels, layout, hands)
+    plan = plan_jobs(layout, word, hands)
     jobs: dict[str, list[np.ndarray]] = {RIGHT: [], LEFT: []}
-    for hand in (RIGHT, LEFT):
-        seq = np.array([index[l] for l, h in zip(labels, hand_of) if h == hand])
-        if len(seq):
-            jobs[hand] = [seq] * repeats
+    seeds: dict[str, list] = {RIGHT: [], LEFT: []}
+    for hand, job in plan.jobs.items():
+        jobs[hand] = [job.keys] * repeats
+        seeds[hand] = [job_seed(seed, 0, r, hand) for r in range(repeats)]
     paths: dict[str, list[list]] = {}
-    run_batches(layout, condition, policy, jobs, seed, paths=paths)
+    run_batches(layout, policy, jobs, seeds, paths=paths)
     pts = []
     for hand, per_job in paths.items():
         for p in per_job:

@@ -15,6 +15,7 @@ from matplotlib.patches import Ellipse  # noqa: E402
 from vkbd.layout.draw import draw_layout  # noqa: E402
 from vkbd.layout.schema import Layout  # noqa: E402
 from vkbd.files import atomic_path  # noqa: E402
+from vkbd.policy.io import LoadedPolicy  # noqa: E402
 
 CHI2_2DOF_50 = 1.3862943611198906  # 50 % quantile of chi-square with 2 degrees of freedom
 
@@ -95,8 +96,9 @@ def box_plots(table, directory: Path) -> list[Path]:
     return out
 
 
-def write_figures(layout: Layout, touches, table, directory: str | Path, condition: str, policy_dir,
+def write_figures(layout: Layout, touches, table, directory: str | Path, policy: LoadedPolicy,
                   kde_word: str = "ace", kde_repeats: int = 100, seed: int = 0) -> list[Path]:
+    condition = policy.condition
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     out: list[Path] = []
@@ -108,7 +110,7 @@ def write_figures(layout: Layout, touches, table, directory: str | Path, conditi
     if kde_word:
         from vkbd.simulate.engine import word_trajectories
 
-        xy = word_trajectories(layout, condition, policy_dir, kde_word, kde_repeats, seed)
+        xy = word_trajectories(layout, policy, kde_word, kde_repeats, seed)
         ax = trajectory_density(layout, xy)
         ax.set_title(f"fingertip density, '{kde_word}' typed {kde_repeats} times ({condition})")
         ax.figure.tight_layout()

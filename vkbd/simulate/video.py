@@ -16,15 +16,16 @@ import torch
 from vkbd.errors import VkbdError
 from vkbd.layout.schema import Layout, mirror_layout
 from vkbd.files import atomic_path
-from vkbd.policy.io import load_policy
+from vkbd.policy.io import LoadedPolicy
 
 WIDTH, HEIGHT = 320, 240
 FPS = 50  # one frame per control step (20 ms)
 HIGHLIGHT_S = 0.15
 
 
-def render_phrase(layout: Layout, condition: str, policy_dir, phrase: str, path: str | Path, seed: int = 0,
+def render_phrase(layout: Layout, policy: LoadedPolicy, phrase: str, path: str | Path, seed: int = 0,
                   hands: int = 2, max_seconds: float = 60.0) -> Path:
+    """The policy typing `phrase` in its own condition."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     import imageio.v2 as imageio
     import mujoco
@@ -32,21 +33,18 @@ def render_phrase(layout: Layout, condition: str, policy_dir, phrase: str, path:
     from vkbd.env.core import TypingBatch
     from vkbd.env.stimuli import JobQueue
     from vkbd.simulate.engine import _fixed_curriculum, policy_task
-    from vkbd.simulate.hands import LEFT, RIGHT, assign_hands
+    from vkbd.simulate.hands import LEFT, RIGHT, plan_jobs
 
-    policy = load_policy(policy_dir, condition)
     task = policy_task(policy)
-    labels = [layout.label_of(c) for c in phrase]
-    order = assign_hands(labels, layout, hands)
-    index = {k.label: i for i, k in enumerate(layout.keys)}
+    plan = plan_jobs(layout, phrase, hands)
     sims, renderers = {}, {}
     for hand, lay in ((LEFT, mirror_layout(layout)), (RIGHT, layout)):
-        seq = np.array([index[l] for l, h in zip(labels, order) if h == hand])
         if hand == LEFT and hands == 1:
             continue
-        b = TypingBatch(lay, condition, 1, task, JobQueue([seq] if len(seq) else []), _fixed_curriculum(0.0), seed=seed,
-                        arm=policy.arm())
-        if len(seq):
+        job = plan.jobs.get(hand)
+        b = TypingBatch(lay, policy.condition, 1, task, JobQueue([job.keys] if job else []), _fixed_curriculum(0.0),
+                        seed=seed, arm=policy.arm())
+        if job:
             b.begin_phrase(0)
         else:
             b.reset_arm(0)
@@ -80,7 +78,7 @@ def render_phrase(layout: Layout, condition: str, policy_dir, phrase: str, path:
         return np.concatenate(panels, axis=1)
 
     frames.append(frame())
-    for hand in order:
+    for hand in plan.hands:
         b = sims[hand]
         if b.state[0].finished or b.state[0].sequence is None:
             continue
