@@ -45,7 +45,7 @@ test-all: $(BROWSER_STAMP)
 
 # Both shipped policies from nothing, both conditions at once (one core each); see docs/training.md.
 policies: $(STAMP)
-	$(VENV)/bin/vkbd train --condition all --out runs/policies --export policies
+	$(VENV)/bin/vkbd train --condition all --out runs/ship --export policies
 
 bench: $(STAMP)
 	$(PY) benchmarks/train_throughput.py

@@ -1,6 +1,7 @@
 """Training: the loop, checkpoints and exact resume, the run lock, option checks, metadata. Not quality."""
 
 import json
+import re
 import shutil
 
 import numpy as np
@@ -280,3 +281,10 @@ def test_train_from_nothing_exports_a_policy_that_simulate_loads(tmp_path):
                   "--hands", "1", "-o", tmp_path / "traces.csv")
     assert sim.returncode == 0, sim.stderr
     assert (tmp_path / "traces.csv").is_file()
+
+
+def test_sb3_internals_are_touched_in_sb3_compat_only():
+    uses = [f"{p.relative_to(ROOT)}:{n}" for p in (ROOT / "vkbd").rglob("*.py") if p.name != "sb3_compat.py"
+            for n, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1)
+            if re.search(r"\bmodel\._|\._update_features_extractor|\._last_obs|\._n_updates", line)]
+    assert uses == []
