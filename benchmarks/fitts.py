@@ -26,7 +26,7 @@ from vkbd.env.pointing import two_targets
 from vkbd.layout import default_layout, load_layout
 from vkbd.paths import shipped_policy_dir
 from vkbd.policy.io import load_policy
-from vkbd.simulate.engine import run_batches
+from vkbd.simulate.engine import job_seed, run_batches
 from vkbd.simulate.hands import LEFT, RIGHT
 
 WIDTHS_MM = (15.0, 25.0, 35.0)
@@ -34,11 +34,12 @@ DISTANCES_MM = (50.0, 100.0, 150.0, 200.0)
 CONTROL_DT_S = 0.02
 
 
-def tap(policy, condition: str, layout, arms: int, taps: int, seed: int):
+def tap(policy, layout, arms: int, taps: int, seed: int):
     """(movement times of correct taps, errors, taps judged, peak speeds, single-peaked flags)."""
     seq = np.array([i % 2 for i in range(taps)])  # a b a b ...
+    seeds = {RIGHT: [job_seed(seed, 0, a, RIGHT) for a in range(arms)], LEFT: []}
     paths: dict = {}
-    episodes = run_batches(layout, condition, policy, {RIGHT: [seq] * arms, LEFT: []}, seed, paths=paths,
+    episodes = run_batches(layout, policy, {RIGHT: [seq] * arms, LEFT: []}, seeds, paths=paths,
                            count_misses=True)[RIGHT]
     times, errors, n, peaks, single = [], 0, 0, [], []
     for job, path in zip(episodes, paths[RIGHT]):
@@ -75,8 +76,8 @@ def main() -> None:
     print(f"{'W mm':>5} {'D mm':>5} {'ID bit':>7} {'MT ms':>7} {'errors':>7}")
     for w in WIDTHS_MM:
         for d in DISTANCES_MM:
-            times, errors, n, pk, sg = tap(policy, args.condition, two_targets(base, w / 1000, d / 1000),
-                                           args.arms, args.taps, args.seed)
+            times, errors, n, pk, sg = tap(policy, two_targets(base, w / 1000, d / 1000), args.arms, args.taps,
+                                           args.seed)
             errors_by_w[w][0] += errors
             errors_by_w[w][1] += n
             peaks += pk

@@ -23,8 +23,8 @@ from vkbd.layout import default_layout
 from vkbd.model import constants as C
 from vkbd.paths import shipped_policy_dir
 from vkbd.policy.io import load_policy
-from vkbd.simulate.engine import run_batches
-from vkbd.simulate.hands import LEFT, RIGHT, assign_hands
+from vkbd.simulate.engine import job_seed, run_batches
+from vkbd.simulate.hands import LEFT, RIGHT, plan_jobs
 from vkbd.simulate.phrases import BUILTIN_PHRASES, read_phrases
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "phrases" / "mackenzie-soukoreff-500.txt"
@@ -58,18 +58,15 @@ def instrument(records: list) -> None:
 def measure(condition: str, phrases: list[str], hands: int, seed: int, policies: Path | None) -> None:
     layout = default_layout()
     policy = load_policy((policies / condition) if policies else shipped_policy_dir(condition), condition)
-    index = {k.label: i for i, k in enumerate(layout.keys)}
-    jobs = {RIGHT: [], LEFT: []}
-    for p in phrases:
-        labels = [layout.label_of(c) for c in p]
-        side = assign_hands(labels, layout, hands)
-        for hand in (RIGHT, LEFT):
-            keys = [index[lab] for lab, h in zip(labels, side) if h == hand]
-            if keys:
-                jobs[hand].append(np.array(keys))
+    jobs: dict = {RIGHT: [], LEFT: []}
+    seeds: dict = {RIGHT: [], LEFT: []}
+    for phrase_id, p in enumerate(phrases):
+        for hand, job in plan_jobs(layout, p, hands).jobs.items():
+            jobs[hand].append(job.keys)
+            seeds[hand].append(job_seed(seed, phrase_id, 0, hand))
     records: list = []
     instrument(records)
-    run_batches(layout, condition, policy, jobs, seed)
+    run_batches(layout, policy, jobs, seeds)
     n_chars = sum(len(j) for js in jobs.values() for j in js)
     n_jobs = sum(len(js) for js in jobs.values())
     stalled_jobs = {(r["batch"], r["serial"]) for r in records}

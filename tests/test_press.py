@@ -155,15 +155,15 @@ def test_the_fast_path_types_exactly_what_the_full_press_check_does(condition, m
     from vkbd.env.press import Keypad
     from vkbd.paths import shipped_policy_dir
     from vkbd.policy.io import load_policy
-    from vkbd.simulate.engine import run_batches
+    from vkbd.simulate.engine import job_seed, run_batches
     from vkbd.simulate.hands import LEFT, RIGHT
 
     lay = default_layout().model_copy(update={"press": VR})
-    policy = load_policy(shipped_policy_dir(condition))
+    policy = load_policy(shipped_policy_dir(condition), condition)
     jobs = {RIGHT: [np.array([lay.labels.index(c) for c in "hello"])], LEFT: []}
 
     def episodes():
-        out = run_batches(lay, condition, policy, jobs, seed=4)[RIGHT]
+        out = run_batches(lay, policy, jobs, {RIGHT: [job_seed(4, 0, 0, RIGHT)], LEFT: []})[RIGHT]
         return [[(e.key, e.xy, e.duration_s) for e in job] for job in out]
 
     fast = episodes()
