@@ -222,9 +222,9 @@ def test_vec_env_steps_and_reports_terminal_observations():
 def documented_noise(motors: str) -> MotorNoise:
     """The motor noise docs/environment.md states for `motors` ("second-order motors", "instant motors")."""
     text = (ROOT / "docs" / "environment.md").read_text(encoding="utf-8")
-    m = re.search(rf"- {motors}[^\n]*?σ_s = ([0-9.]+), σ_c = ([0-9.]+)", text)
-    assert m, f"docs/environment.md states no noise for {motors}"
-    return MotorNoise(signal_sd=float(m[1]), constant_sd=float(m[2]))
+    m = re.search(rf"- {motors}[^\n]*?σ_s = ([0-9.]+), σ_c = ([0-9.]+),[^\n]*? ([0-9]+) ms", text)
+    assert m, f"docs/environment.md states no noise (and interval) for {motors}"
+    return MotorNoise(signal_sd=float(m[1]), constant_sd=float(m[2]), interval_s=float(m[3]) / 1000)
 
 
 def test_registered_with_gymnasium_with_the_documented_noise():

@@ -41,7 +41,7 @@ FLOORS = [
     {"vkbd.env", "vkbd.policy"},
     {"vkbd.train", "vkbd.simulate", "vkbd.lm"},
     {"vkbd.score", "vkbd.decode"},
-    {"vkbd.sweep", "vkbd.tune"},
+    {"vkbd.sweep", "vkbd.tune", "vkbd.compare"},
 ]
 
 
