@@ -2,7 +2,7 @@ import math
 
 import pytest
 
-from vkbd.metrics import cer, levenshtein, mean_ci95, mean_iki_ms, wpm
+from vkbd.metrics import cer, levenshtein, mean_iki_ms, wpm
 
 
 def test_levenshtein_hand_computed():
@@ -32,8 +32,6 @@ def test_wpm_definition():
     assert math.isnan(wpm("a", 1.0)) and math.isnan(wpm("ab", 0.0))
 
 
-def test_iki_and_ci():
+def test_iki():
     assert mean_iki_ms([0, 300, 500, 1100]) == pytest.approx(1100 / 3)
     assert math.isnan(mean_iki_ms([5.0]))
-    m, lo, hi = mean_ci95([1, 2, 3, 4, 5])
-    assert m == 3 and lo == pytest.approx(3 - 1.96 * math.sqrt(2.5) / math.sqrt(5), rel=1e-3) and hi > m

@@ -16,7 +16,7 @@ from vkbd.errors import VkbdError
 from vkbd.score.core import ScoreConfig, run_score
 from vkbd.score.readers import parse_map, read_dataset
 from vkbd.score.references import REFERENCES, get_reference
-from vkbd.score.stats import (BootstrapConfig, bootstrap_mean_ci, empirical_percentile, more_typical_than,
+from vkbd.score.stats import (BootstrapConfig, empirical_percentile, more_typical_than,
                               score_against_reference, z_score)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -113,12 +113,6 @@ def test_stats_units():
     assert empirical_percentile(v, 3.0) == pytest.approx(62.5)
     assert empirical_percentile(v, 0.0) == 0.0 and empirical_percentile(v, 9.0) == 100.0
     assert more_typical_than(v, 2.5) == 100.0 and more_typical_than(v, 4.0) == 0.0
-    cfg = BootstrapConfig(n_resamples=500, seed=1)
-    x = np.random.default_rng(0).normal(10.0, 1.0, 400)
-    lo, hi = bootstrap_mean_ci(x, cfg)
-    assert lo < x.mean() < hi and hi - lo == pytest.approx(2 * 1.96 / 20, rel=0.25)
-    assert bootstrap_mean_ci(x, cfg) == (lo, hi)  # seeded
-    assert bootstrap_mean_ci(np.array([3.0]), cfg) == (3.0, 3.0)
 
 
 # ---------------------------------------------------------------- readers: both forms, --map

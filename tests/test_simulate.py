@@ -246,3 +246,32 @@ def test_unwritable_output_location_is_named_before_any_work(tmp_path, monkeypat
     assert not called
     r = invoke("score", ph, "--reference", "dudley2019-mid-air", "--report", tmp_path / "ro" / "r.html")
     assert_user_error(r, "--report", "permission denied")
+
+
+def test_simulate_and_score_print_the_same_intervals_inside_the_range(tmp_path):
+    """One interval method: `vkbd score` on simulate's traces gives simulate's intervals (to the printed
+    digits), every one inside the phrases' range, and a 2-phrase run says its intervals are unreliable."""
+    import re
+
+    from vkbd.score.core import ScoreConfig, run_score
+
+    phrases = tmp_path / "p.txt"
+    phrases.write_text("the cat sat on a warm mat\nplease call me after lunch\n")
+    out = tmp_path / "t.csv"
+    r = invoke("simulate", ROOT / "layouts/dudley2019-hex.json", phrases, "-o", out, "--workers", "1")
+    assert r.returncode == 0, r.stderr
+    assert "intervals over 2 phrases are unreliable" in r.stderr
+    printed = {m[0]: tuple(map(float, m[1:])) for m in
+               re.findall(r"(WPM|CER %|IKI ms) │\s+([-\d.]+) \[([-\d.]+), ([-\d.]+)\]", r.stdout)}
+    assert set(printed) == {"WPM", "CER %", "IKI ms"}, r.stdout
+    table = pd.read_csv(tmp_path / "t-phrases.csv")
+    rows = {s.metric: s for s in run_score(ScoreConfig(model_traces=out, references=["dudley2019-mid-air"],
+                                                       figures=False)).rows}
+    for name, metric, col, scale, digits in (("WPM", "wpm", "wpm", 1, 1), ("CER %", "cer_pct", "cer", 100, 2),
+                                             ("IKI ms", "iki_ms", "iki_ms", 1, 0)):
+        mean, lo, hi = printed[name]
+        s = rows[metric]
+        assert (round(s.model_mean, digits), round(s.model_ci_low, digits), round(s.model_ci_high, digits)) == \
+            (mean, lo, hi), name
+        v = table[col].dropna().to_numpy() * scale
+        assert round(v.min(), digits) <= lo <= mean <= hi <= round(v.max(), digits) and lo >= 0

@@ -121,6 +121,71 @@ def test_cli_errors_before_any_cluster(tmp_path, random_policy, vkbd):
     assert not (tmp_path / "o").exists()
 
 
+# ---- recommendation: only where the paired intervals support it ---------------------------------------------
+def _recommend(cer_by_key: dict[float, np.ndarray], param: str = "key_scale") -> str:
+    """The recommendation for a one-parameter sweep whose per-phrase CERs (fractions) are given."""
+    from types import SimpleNamespace
+
+    from vkbd.sweep.grid import GridPoint
+    from vkbd.sweep.report import build_tables, recommend
+
+    points = [GridPoint(i, ((param, k),)) for i, k in enumerate(cer_by_key)]
+    plan = SimpleNamespace(param_names=[param], points=points, decoder_params=None, tasks=[],
+                           variants=[SimpleNamespace(point=p, reachable=True) for p in points])
+    records = {f"t{p.index}": {"status": "ok", "point": p.index, "task": f"t{p.index}", "rows": [
+        dict(phrase_id=j, repeat=0, stimulus="abc", typed="abc", n_touches=3, wpm=20.0 + p.index, cer=c,
+             iki_ms=300.0) for j, c in enumerate(cers)]} for p, cers in zip(points, cer_by_key.values())}
+    plan.tasks = [SimpleNamespace(point=r["point"], task_id=t) for t, r in records.items()]
+    phrases, summary = build_tables(plan, records)
+    return recommend(plan, phrases, summary)
+
+
+def test_recommendation_needs_evidence():
+    rng = np.random.default_rng(0)
+    hard = rng.uniform(0.0, 0.3, 40)  # how hard each phrase is, on every keyboard (common random numbers)
+    # a large key is clearly better than a small one: the paired difference excludes 0
+    rec = _recommend({0.8: hard + 0.10, 1.2: hard})
+    assert rec.startswith("recommendation: key_scale=1.2: the lowest CER"), rec
+    # a smaller key that is within 1 point of the best with 95 % confidence is the advice
+    rec = _recommend({0.8: hard + 0.002, 1.2: hard})
+    assert rec.startswith("recommendation: key_scale=0.8: the smallest key size whose CER is within 1 point"), rec
+    assert "+0.2 points [" in rec
+    # noise that the intervals cannot resolve: no advice, and the points named
+    noisy = hard + rng.normal(0, 0.08, 40)
+    rec = _recommend({0.8: noisy, 1.0: hard})
+    assert rec.startswith("no significant difference in CER between key_scale="), rec
+    assert "key_scale=0.8" in rec and "key_scale=1" in rec and "over 40 phrases" in rec
+    # five phrases: never advice
+    rec = _recommend({0.8: hard[:5] + 0.1, 1.2: hard[:5]})
+    assert rec.startswith("no recommendation: 5 phrase(s) per grid point are too few"), rec
+    # other parameters: the fastest variant that is as good, or no advice
+    rec = _recommend({0.5: hard, 0.4: hard + 0.001}, param="distance_m")  # 0.4 is the faster one here
+    assert rec.startswith("recommendation: distance_m=0.4: the fastest variant"), rec
+    assert _recommend({0.5: hard, 0.4: noisy}, param="distance_m").startswith("no significant difference")
+
+
+def test_summary_intervals_stay_inside_the_phrases_range():
+    rng = np.random.default_rng(1)
+    for n in (2, 5, 500):
+        cers = {1.0: np.where(rng.random(n) < 0.5, 0.0, rng.uniform(0.5, 1.0, n))}
+        from types import SimpleNamespace
+
+        from vkbd.sweep.grid import GridPoint
+        from vkbd.sweep.report import build_tables
+
+        p = GridPoint(0, (("key_scale", 1.0),))
+        plan = SimpleNamespace(param_names=["key_scale"], points=[p], decoder_params=None,
+                               tasks=[SimpleNamespace(point=0, task_id="t")],
+                               variants=[SimpleNamespace(point=p, reachable=True)])
+        rows = [dict(phrase_id=j, repeat=0, stimulus="abc", typed="ab", n_touches=2, wpm=w, cer=c, iki_ms=i)
+                for j, (c, w, i) in enumerate(zip(cers[1.0], rng.lognormal(3, 1, n), rng.lognormal(6, 1, n)))]
+        _, summary = build_tables(plan, {"t": {"status": "ok", "point": 0, "task": "t", "rows": rows}})
+        for m, col, f in (("cer_pct", "cer", 100), ("wpm", "wpm", 1), ("iki_ms", "iki_ms", 1)):
+            r = summary[summary.metric == m].iloc[0]
+            v = np.array([row[col] for row in rows]) * f
+            assert v.min() <= r.ci95_low <= r["mean"] <= r.ci95_high <= v.max(), (n, m)
+
+
 # ---- execution -------------------------------------------------------------------------------------------
 def test_three_point_sweep(tmp_path, random_policy):
     """The default path, as a user runs it (a subprocess: the smoke test of the verb): the command starts
@@ -151,7 +216,7 @@ def test_three_point_sweep(tmp_path, random_policy):
     assert {f.name for f in (out / "plots").iterdir()} == {"wpm_vs_key_scale.png", "cer_pct_vs_key_scale.png",
                                                           "iki_ms_vs_key_scale.png"}
     rec = (out / "recommendation.txt").read_text()
-    assert rec.startswith("recommendation: key_scale=") and "smallest key size whose CER" in rec
+    assert rec.startswith("no recommendation: 3 phrase(s) per grid point are too few") and "lowest mean CER" in rec
     assert rec.strip() in proc.stdout
     assert all(r["status"] == "ok" and r["attempts"] == 1 for r in _records(out))
 
@@ -275,4 +340,4 @@ def test_decoder_params_add_cer_corr(tmp_path, random_policy, cluster, vkbd):
         assert np.isclose(r.cer_corr, cer(r.stimulus, r.decoded if isinstance(r.decoded, str) else ""))
     s = pd.read_csv(out / "summary.csv")
     assert np.isclose(s[s.metric == "cer_corr_pct"]["mean"].iloc[0], 100 * df.cer_corr.mean())
-    assert "whose CER_corr stays within 1 point" in (out / "recommendation.txt").read_text()
+    assert "no recommendation: one grid point" in (out / "recommendation.txt").read_text()

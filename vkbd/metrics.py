@@ -46,15 +46,3 @@ def mean_iki_ms(times_ms: Sequence[float]) -> float:
         return math.nan
     return float(np.mean(np.diff(t)))
 
-
-def mean_ci95(values: Sequence[float]) -> tuple[float, float, float]:
-    """Mean and a normal-approximation 95 % confidence interval (NaNs ignored)."""
-    v = np.asarray(values, dtype=float)
-    v = v[np.isfinite(v)]
-    if v.size == 0:
-        return math.nan, math.nan, math.nan
-    m = float(v.mean())
-    if v.size < 2:
-        return m, m, m
-    half = 1.959963984540054 * float(v.std(ddof=1)) / math.sqrt(v.size)
-    return m, m - half, m + half

@@ -198,6 +198,12 @@ def run_score(cfg: ScoreConfig, layout=None) -> ScoreResult:
     for r in rows:
         if r.note and not r.users_std_derived:
             warnings.append(f"{r.condition or '(no condition)'} {r.label}: {r.note}")
+    from vkbd.intervals import unreliable_note
+
+    for cond in dict.fromkeys(r.condition for r in rows):
+        note = unreliable_note(max(r.n_model_phrases for r in rows if r.condition == cond))
+        if note:
+            warnings.append(f"{cond or NO_CONDITION}: model {note}")
 
     figures = {}
     if layout is None:

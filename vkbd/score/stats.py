@@ -13,6 +13,8 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import pandas as pd
 
+from vkbd.intervals import LEVEL, RESAMPLES, SEED, mean_interval
+
 # metric key -> (column in the per-phrase table, scale to display units, label)
 METRICS: dict[str, tuple[str, float, str]] = {
     "iki_ms": ("iki_ms", 1.0, "IKI [ms]"),
@@ -23,11 +25,11 @@ METRICS: dict[str, tuple[str, float, str]] = {
 
 @dataclass
 class BootstrapConfig:
-    """How the model mean's 95 % interval is resampled (phrases with replacement)."""
+    """How the model mean's 95 % interval is resampled (vkbd.intervals: phrases with replacement)."""
 
-    n_resamples: int = 2000
-    seed: int = 0
-    level: float = 0.95
+    n_resamples: int = RESAMPLES
+    seed: int = SEED
+    level: float = LEVEL
 
 
 @dataclass
@@ -96,34 +98,11 @@ def more_typical_than(values: np.ndarray, x: float) -> float:
     return 100.0 * float(np.mean(np.abs(values - mu) > abs(x - mu)))
 
 
-def bootstrap_mean_ci(values: np.ndarray, cfg: BootstrapConfig) -> tuple[float, float]:
-    """Percentile bootstrap interval of the mean (phrases resampled with replacement)."""
-    v = np.asarray(values, dtype=float)
-    v = v[np.isfinite(v)]
-    if v.size == 0:
-        return math.nan, math.nan
-    if v.size == 1:
-        return float(v[0]), float(v[0])
-    rng = np.random.default_rng(cfg.seed)
-    means = np.empty(cfg.n_resamples)
-    chunk = max(1, min(cfg.n_resamples, 2_000_000 // v.size))  # bound memory for large traces
-    for start in range(0, cfg.n_resamples, chunk):
-        stop = min(cfg.n_resamples, start + chunk)
-        idx = rng.integers(0, v.size, size=(stop - start, v.size))
-        means[start:stop] = v[idx].mean(axis=1)
-    alpha = (1.0 - cfg.level) / 2.0
-    lo, hi = np.quantile(means, [alpha, 1.0 - alpha])
-    return float(lo), float(hi)
-
-
 def model_summary(model_phrases: pd.DataFrame, metric: str, cfg: BootstrapConfig) -> tuple[float, float, float, int]:
     col, scale, _ = METRICS[metric]
     v = pd.to_numeric(model_phrases[col], errors="coerce").to_numpy(dtype=float) * scale
-    v = v[np.isfinite(v)]
-    if v.size == 0:
-        return math.nan, math.nan, math.nan, 0
-    lo, hi = bootstrap_mean_ci(v, cfg)
-    return float(v.mean()), lo, hi, int(v.size)
+    iv = mean_interval(v, n_resamples=cfg.n_resamples, seed=cfg.seed, level=cfg.level)
+    return iv.mean, iv.low, iv.high, iv.n
 
 
 def score_against_users(condition: str, model_phrases: pd.DataFrame, user_phrases: pd.DataFrame,

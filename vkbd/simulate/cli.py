@@ -95,6 +95,11 @@ def simulate_command(
     write_table(provenance.stamp(touches, prov), traces_path)
     write_table(provenance.stamp(table, prov), phrases_out)
     Console().print(summary_table(table, touches, f"{lay.name}, {condition}, {hands} hand(s), policy {pol.name}"))
+    from vkbd.intervals import unreliable_note
+
+    note = unreliable_note(len(table))
+    if note:
+        console.print(f"[yellow]note:[/] {note}", highlight=False)
     warning = stall_warning(table, phrases_out)
     if warning:
         console.print(f"[yellow]warning:[/] {warning}", highlight=False)

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 from rich.table import Table
 
-from vkbd.metrics import mean_ci95
+from vkbd.intervals import mean_interval
 
 
 def add_timeouts(table: pd.DataFrame) -> pd.DataFrame:
@@ -31,13 +31,13 @@ def stall_warning(table: pd.DataFrame, where) -> str | None:
 
 
 def summary_table(table, touches, title: str) -> Table:
-    """Mean [95 % CI] and median side by side: a few stalled phrases move the mean, not the median."""
+    """Mean [95 % CI] and median side by side: a few stalled phrases move the mean, not the median.
+    The interval is vkbd.intervals' (as `vkbd score` prints it for the same traces)."""
     t = Table(title=title, caption=f"{len(table)} phrases, {len(touches)} touches, {n_stalled(table)} stalled")
     for col in ("metric", "mean [95% CI]", "median"):
         t.add_column(col, justify="right")
     for name, col, scale, digits in (("WPM", "wpm", 1.0, 1), ("CER %", "cer", 100.0, 2), ("IKI ms", "iki_ms", 1.0, 0)):
         v = np.asarray(table[col], dtype=float) * scale
-        m, lo, hi = mean_ci95(v)
         med = float(np.nanmedian(v)) if np.isfinite(v).any() else float("nan")
-        t.add_row(name, f"{m:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]", f"{med:.{digits}f}")
+        t.add_row(name, mean_interval(v).text(digits), f"{med:.{digits}f}")
     return t

@@ -128,3 +128,9 @@ def _print_summary(plan, report) -> None:
         cells.append(escape(short if st in ("ok", "unreachable") else f"{st}: {g.iloc[0].note}"[:60]))
         table.add_row(*cells)
     Console().print(table)
+    from vkbd.intervals import unreliable_note
+
+    counted = s[s.status.isin(["ok", "partial"])]
+    note = unreliable_note(int(counted["n"].min())) if len(counted) else None
+    if note:
+        Console(stderr=True, soft_wrap=True).print(f"[yellow]note:[/] {note}", highlight=False)

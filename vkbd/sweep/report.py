@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from vkbd.metrics import mean_ci95
+from vkbd.intervals import MIN_RELIABLE, mean_interval, paired_difference
 from vkbd.files import atomic_path, atomic_write
 
 # metric -> (per-phrase column, factor, axis label)
@@ -83,9 +83,8 @@ def build_tables(plan, records: dict[str, dict]) -> tuple[pd.DataFrame, pd.DataF
         for m in metrics:
             col, factor, _ = METRICS[m]
             if g is not None and st in ("ok", "partial"):
-                vals = g[col].to_numpy(dtype=float) * factor
-                mean, lo, hi = mean_ci95(vals)
-                n = int(np.isfinite(vals).sum())
+                iv = mean_interval(g[col].to_numpy(dtype=float) * factor)
+                mean, lo, hi, n = iv.mean, iv.low, iv.high, iv.n
             else:
                 mean = lo = hi = math.nan
                 n = 0
@@ -96,29 +95,70 @@ def build_tables(plan, records: dict[str, dict]) -> tuple[pd.DataFrame, pd.DataF
     return phrases, summary
 
 
-def recommend(plan, summary: pd.DataFrame) -> str:
-    """The smallest key size (else the fastest variant) whose CER(_corr) is within 1 point of the best."""
+def paired_cer_differences(plan, phrases: pd.DataFrame, points: list[int], best: int, col: str) -> dict:
+    """Per point: the interval of its CER minus the best point's, over the phrases (and repeats) both
+    have. Every grid point types a phrase with the same random numbers (the seed depends on the shard
+    only), so the difference is what the design changed, not the noise."""
+    wide = phrases.pivot_table(index=["phrase_id", "repeat"], columns="point", values=col, aggfunc="first")
+    return {p: paired_difference(100.0 * wide[best].to_numpy(dtype=float), 100.0 * wide[p].to_numpy(dtype=float))
+            for p in points if p != best and p in wide.columns}
+
+
+def recommend(plan, phrases: pd.DataFrame, summary: pd.DataFrame) -> str:
+    """Advice only where the paired intervals support it.
+
+    The best point has the lowest mean CER (CER_corr with a decoder). A point is *as good* when its paired
+    difference to the best lies below TOLERANCE_PP with 95 % confidence (the interval's upper end), and
+    *indistinguishable* when that interval reaches 0 without being as good. Key-size sweeps recommend the
+    smallest as-good key (the best itself only when nothing is indistinguishable from it); other sweeps
+    the fastest as-good point, unless some point cannot be told from the best. Under MIN_RELIABLE phrases
+    per point nothing is recommended.
+    """
     target = "cer_corr_pct" if plan.decoder_params is not None else "cer_pct"
     label = "CER_corr" if target == "cer_corr_pct" else "CER"
+    col = METRICS[target][0]
     s = summary[(summary.metric == target) & summary.status.isin(["ok", "partial"]) & np.isfinite(summary["mean"])]
     unreachable = int((summary[summary.metric == target].status == "unreachable").sum())
     tail = f" ({unreachable} grid point(s) out of reach)" if unreachable else ""
     if s.empty:
         return f"no recommendation: no grid point has a {label}{tail}"
-    best = s.loc[s["mean"].idxmin()]
-    near = s[s["mean"] <= best["mean"] + TOLERANCE_PP]
-    wpm = summary[summary.metric == "wpm"].set_index("point")["mean"]
-    near = near.assign(wpm=near.point.map(wpm).fillna(-np.inf))
     points = {p.index: p for p in plan.points}
+    best = s.loc[s["mean"].idxmin()]
+    best_text = f"lowest mean {label} {best['mean']:.1f} % at {points[int(best.point)].label}"
+    n = int(s["n"].min())
+    if n < MIN_RELIABLE:
+        return (f"no recommendation: {n} phrase(s) per grid point are too few for reliable intervals (at least "
+                f"{MIN_RELIABLE}; add phrases or --repeats); {best_text}{tail}")
+    if len(s) == 1:
+        return f"no recommendation: one grid point with results ({best_text}){tail}"
+    diffs = paired_cer_differences(plan, phrases, [int(p) for p in s.point], int(best.point), col)
+    as_good = [int(best.point)] + [p for p, d in diffs.items() if d.high < TOLERANCE_PP]
+    unclear = [p for p, d in diffs.items() if d.low <= 0.0 and p not in as_good]
+    wpm = summary[summary.metric == "wpm"].set_index("point")["mean"]
+
+    def speed(p: int) -> float:
+        v = float(wpm.get(p, np.nan))
+        return v if np.isfinite(v) else -np.inf
+
     if "key_scale" in plan.param_names:
-        pick = near.sort_values(["key_scale", "wpm"], ascending=[True, False], kind="stable").iloc[0]
-        why = f"the smallest key size whose {label} stays within {TOLERANCE_PP:g} point of the best"
+        pick = min(as_good, key=lambda p: (points[p].as_dict["key_scale"], -speed(p)))
+        why = (f"the smallest key size whose {label} is within {TOLERANCE_PP:g} point of the best's "
+               f"(95 % interval of the paired difference)")
     else:
-        pick = near.sort_values("wpm", ascending=False, kind="stable").iloc[0]
-        why = f"the fastest variant whose {label} stays within {TOLERANCE_PP:g} point of the best"
-    speed = f", {pick['wpm']:.1f} WPM" if np.isfinite(pick["wpm"]) else ""
-    return (f"recommendation: {points[int(pick.point)].label}: {why} ({label} {pick['mean']:.1f} %{speed}; "
-            f"best {best['mean']:.1f} % at {points[int(best.point)].label}){tail}")
+        pick = max(as_good, key=speed)
+        why = f"the fastest variant whose {label} is within {TOLERANCE_PP:g} point of the best's (95 % paired interval)"
+    if unclear and (pick == int(best.point) or "key_scale" not in plan.param_names):
+        names = ", ".join(points[p].label for p in [int(best.point)] + unclear)
+        return (f"no significant difference in {label} between {names} (95 % intervals of the paired differences "
+                f"include 0 over {n} phrases): no recommendation; {best_text}{tail}")
+    if as_good == [int(best.point)]:
+        why = f"the lowest {label}, lower than every other grid point's (95 % paired intervals exclude 0)"
+    d = diffs.get(pick)
+    diff = f"; {d.mean:+.1f} points [{d.low:+.1f}, {d.high:+.1f}] against the best" if d is not None else ""
+    row = s.set_index("point").loc[pick]
+    fast = f", {speed(pick):.1f} WPM" if np.isfinite(speed(pick)) else ""
+    return (f"recommendation: {points[pick].label}: {why} ({label} {row['mean']:.1f} %{fast}{diff}; "
+            f"{best_text}; {n} phrases per point){tail}")
 
 
 def _plots(plan, phrases: pd.DataFrame, summary: pd.DataFrame, out: Path) -> list[Path]:
@@ -140,7 +180,8 @@ def _plots(plan, phrases: pd.DataFrame, summary: pd.DataFrame, out: Path) -> lis
             stats = []
             for v in values:
                 g = phrases[np.isclose(phrases[name], v)] if len(phrases) else phrases
-                stats.append(mean_ci95(g[col].to_numpy(dtype=float) * factor) if len(g) else (math.nan,) * 3)
+                iv = mean_interval(g[col].to_numpy(dtype=float) * factor)
+                stats.append((iv.mean, iv.low, iv.high))
             mean, lo, hi = (np.array(x, dtype=float) for x in zip(*stats))
             fig, ax = plt.subplots(figsize=(5, 3.4), dpi=120)
             ax.fill_between(values, lo, hi, alpha=0.25, label="95 % CI")
@@ -171,7 +212,7 @@ def _plots(plan, phrases: pd.DataFrame, summary: pd.DataFrame, out: Path) -> lis
                         out_of_reach[yi, xi] = all(status[p.index] == "unreachable" for p in cell)
                         g = phrases[np.isclose(phrases[a], xv) & np.isclose(phrases[b], yv)] if len(phrases) else phrases
                         if len(g):
-                            grid[yi, xi] = mean_ci95(g[col].to_numpy(dtype=float) * factor)[0]
+                            grid[yi, xi] = mean_interval(g[col].to_numpy(dtype=float) * factor).mean
                 fig, ax = plt.subplots(figsize=(5.5, 4), dpi=120)
                 im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
                 fig.colorbar(im, ax=ax, label=axis)
@@ -205,7 +246,7 @@ def write_report(plan, records: dict[str, dict]) -> Report:
         with atomic_path(out / name) as tmp:
             df.to_csv(tmp, index=False)
         files.append(out / name)
-    rec = recommend(plan, summary)
+    rec = recommend(plan, phrases, summary)
     with atomic_write(out / "recommendation.txt") as fh:
         fh.write(rec + "\n")
     files.append(out / "recommendation.txt")
