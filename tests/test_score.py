@@ -371,7 +371,8 @@ def test_cli_participants_without_usable_phrases_are_skipped(tmp_path):
     proc = score_cli(write_csv(HAND_MODEL, tmp_path / "m.csv"), "--users", users, "-o", out)
     assert proc.returncode == 0, proc.stderr
     assert "vkbd: warning:" in proc.stderr and "skipped 2 participants with no usable phrases: p4, p5" in proc.stderr
-    assert "2 of 7 phrases are unusable" in proc.stderr
+    assert "1 of 7 phrases (1 rows) have zero or negative durations; left out (first: row 8: duration_ms is 0 ms" \
+        in proc.stderr and "1 of 6 phrases are unusable" in proc.stderr
     doc = json.loads((out / "score.json").read_text())
     assert doc["inputs"][1]["skipped_participants"] == ["p4", "p5"]
     assert doc["rows"][2]["n_participants"] == 3 and doc["rows"][2]["z"] == pytest.approx(-0.44022, abs=1e-4)
@@ -480,8 +481,11 @@ def test_keystroke_log_metrics(tmp_path):
     res = run_score(ScoreConfig(model_traces=write_csv(HAND_MODEL, tmp_path / "m.csv"), users=tmp_path / "log.txt",
                                 users_format="keystrokes", figures=False))
     r = rows_by_metric(res)
-    assert r["wpm"].users_mean == pytest.approx(((7 / 1.9 * 12 + 48) / 2 + 120) / 2)  # participant means first
-    assert r["iki_ms"].users_mean == pytest.approx(((190 + 250) / 2 + 100) / 2)
+    # the layout has no '"': section 10 is left out (said, with its rows), as the model could not type it
+    assert any("1 of 3 phrases (11 rows) have characters the layout 'dudley2019-hex' lacks; left out (first: "
+               "row 2: stimulus 'it\\'s \"ok' has '\"'" in w for w in res.warnings), res.warnings
+    assert r["wpm"].users_mean == pytest.approx((48 + 120) / 2)  # participant means first
+    assert r["iki_ms"].users_mean == pytest.approx((250 + 100) / 2)
     assert res.inputs[1].form == "keystrokes"
     assert_user_error(score_cli(tmp_path / "m.csv", "--users", tmp_path / "log.txt"), "--users-format keystrokes")
 
@@ -612,3 +616,66 @@ def test_truncated_traces_are_rejected_as_decode_rejects_them(tmp_path):
     (tmp_path / "short.csv").write_text("\n".join(lines) + "\n")
     with pytest.raises(VkbdError, match="row 6: column hand is empty"):
         read_dataset(tmp_path / "short.csv", "model")
+
+
+# ---------------------------------------------------------------- one set of rules for every reader
+
+def test_every_reader_leaves_out_broken_user_phrases_and_says_how_many(tmp_path):
+    """Negative times, times out of order, zero or negative durations, characters the layout lacks: user
+    phrases that break a rule are left out with one warning per rule naming the count and the first row."""
+    from vkbd.layout import load_layout
+
+    lay = load_layout(REPO / "layouts/dudley2019-hex.json")
+    # keystroke log: section 11 has negative presses, section 20 goes back in time
+    log = keystroke_log(tmp_path / "log.txt")
+    lines = log.read_text().splitlines()
+    for n in range(12, 18):  # section 11's six rows (header is line 0)
+        f = lines[n].split("\t")
+        f[5] = str(int(f[5]) - 5000)
+        lines[n] = "\t".join(f)
+    f = lines[19].split("\t")
+    f[5] = "900"  # the second press of section 20 after the third
+    lines[19] = "\t".join(f)
+    log.write_text("\n".join(lines) + "\n")
+    ds = read_dataset(log, "users", form="keystrokes")
+    text = "\n".join(ds.warnings)
+    assert "1 of 3 phrases (6 rows) have negative times; left out (first: row 13: press_ms -3000 ms is negative " \
+           "in phrase 11 of participant 1)" in text, text
+    assert "1 of 3 phrases (5 rows) have times out of order; left out (first: row 21: press_ms goes back in time " \
+           "(900 -> 200 ms) in phrase 20 of participant 2)" in text, text
+    assert ds.n_invalid_phrases == 2 and ds.skipped_participants == ["2"] and ds.phrases.phrase_id.tolist() == [10]
+    with pytest.raises(VkbdError, match="no valid phrases: .* have characters the layout 'dudley2019-hex' lacks"):
+        read_dataset(log, "users", form="keystrokes", layout=lay)
+    # per-touch user data: the same out-of-order rule, with the file's own (mapped) column name
+    t = per_touch_hand().rename(columns={"t_ms": "time"})
+    t.loc[2, "time"] = 700.0
+    ds = read_dataset(write_csv(t, tmp_path / "t.csv"), "users", parse_map(["t_ms=time"]))
+    assert len(ds.phrases) == 1 and ds.n_invalid_phrases == 1
+    assert "1 of 2 phrases (3 rows) have times out of order; left out (first: row 2: t_ms (mapped from time) goes " \
+           "back in time (700 -> 600 ms)" in ds.warnings[0]
+    assert set(ds.intervals.phrase_id) == {1} and set(ds.touches.phrase_id) == {1}  # its touches go too
+    # per-phrase user data: negative and zero durations
+    df = HAND_PHRASES.copy()
+    df.loc[0, "duration_ms"] = -4000.0
+    df.loc[3, "duration_ms"] = 0.0
+    ds = read_dataset(write_csv(df, tmp_path / "u.csv"), "users")
+    assert "2 of 5 phrases (2 rows) have zero or negative durations; left out (first: row 2: duration_ms is " \
+           "-4000 ms in phrase 0 of participant p1)" in ds.warnings[0]
+    assert ds.skipped_participants == [] and len(ds.phrases) == 3
+    # all of them broken: refused, in one line
+    df["duration_ms"] = -1.0
+    with pytest.raises(VkbdError, match=r"u.csv: no valid phrases: 5 of 5 phrases \(5 rows\) have zero"):
+        read_dataset(write_csv(df, tmp_path / "u.csv"), "users")
+
+
+def test_model_traces_that_break_a_rule_are_refused(tmp_path):
+    t = per_touch_hand()
+    t["t_ms"] -= 100.0
+    assert_user_error(score_cli(write_csv(t, tmp_path / "m.csv"), "--reference", "dudley2019-mid-air"),
+                      "m.csv: row 3: t_ms -100 ms is negative in phrase 0 of participant p; 2 of 2 phrases (6 rows) "
+                      "have negative times")
+    t = per_touch_hand()
+    t["stimulus"] = t["stimulus"].replace({"hi": "h,i"})
+    assert_user_error(score_cli(write_csv(t, tmp_path / "m2.csv"), "--reference", "dudley2019-mid-air"),
+                      "m2.csv: row 5: stimulus 'h,i' has ',' in phrase 1 of participant p; 1 of 2 phrases (3 rows) "
+                      "have characters the layout 'dudley2019-hex' lacks")

@@ -70,6 +70,9 @@ def test_interrupt_saves_a_checkpoint_and_resume_continues_exactly(tmp_path, mon
     run = Run(longer, resume=True)
     run.execute()
     assert run.state["stage_done"]["2"]["steps"] == 1200 and run.state["stage_done"]["1"]["steps"] == 1600
+    # --resume of a run with nothing left to train: one line, exit 2, before any work (no traceback)
+    code, out = cli("train", "--resume", "--out", tmp_path / "run")
+    assert code == 2 and "has finished training (stage 2: 1200 steps)" in out and "--steps N above 1200" in out, out
 
 
 def test_exported_metadata_records_what_reproduces_the_policy(tmp_path):
@@ -192,7 +195,54 @@ def test_option_errors_are_one_line_and_exit_2(tmp_path, args, fragment):
     code, out = cli("train", "--out", tmp_path / "x", *args)
     assert code == 2 and fragment in out, out
     assert "Traceback" not in out
-    assert not (tmp_path / "x" / "checkpoint").exists()
+    assert not (tmp_path / "x").exists()  # a failed run leaves no directory (not even its .lock)
+
+
+def test_export_never_replaces_a_policy_unless_forced(tmp_path, monkeypatch):
+    held = tmp_path / "policies" / "mid-air"
+    held.mkdir(parents=True)
+    (held / "actor.safetensors").write_bytes(b"the policy that was there")
+    code, out = cli("train", "--out", tmp_path / "run", "--steps", "100", "--export", held)
+    assert code == 2 and "already holds a policy (actor.safetensors); pass --force" in out, out
+    code, out = cli("train", "--condition", "all", "--out", tmp_path / "runs", "--export", tmp_path / "policies")
+    assert code == 2 and "already holds a policy" in out, out
+    assert (held / "actor.safetensors").read_bytes() == b"the policy that was there"
+    assert not (tmp_path / "run").exists() and not (tmp_path / "runs").exists()  # refused before any training
+    src = tmp_path / "trained"
+    src.mkdir()
+    (src / "actor.safetensors").write_bytes(b"new")
+    (src / "metadata.json").write_text("{}")
+    monkeypatch.setattr("vkbd.train.cli._run", lambda c, resume: ({"stage_done": {}}, src))
+    code, out = cli("train", "--out", tmp_path / "run", "--steps", "100", "--export", held, "--force")
+    assert code == 0, out
+    assert (held / "actor.safetensors").read_bytes() == b"new"
+
+
+def test_a_checkpoint_holds_the_buffers_transitions_not_its_capacity(tmp_path):
+    """A short run's replay.npz is as large as what it stored; loading it restores the buffer exactly."""
+    import gymnasium as gym
+    from stable_baselines3.common.buffers import ReplayBuffer
+
+    from vkbd.train.checkpoint import load_buffer, save_buffer
+
+    obs, act = gym.spaces.Box(-1, 1, (40,), np.float32), gym.spaces.Box(-1, 1, (7,), np.float32)
+    rng = np.random.default_rng(0)
+
+    def buffer(filled):
+        rb = ReplayBuffer(300_000, obs, act, device="cpu", n_envs=16)
+        for _ in range(filled):
+            o = rng.random((16, 40), dtype=np.float32)
+            rb.add(o, o + 1, rng.random((16, 7), dtype=np.float32), rng.random(16), np.zeros(16), [{}] * 16)
+        return rb
+
+    rb = buffer(375)  # 6000 env steps
+    save_buffer(rb, tmp_path / "replay.npz")
+    assert (tmp_path / "replay.npz").stat().st_size < 3_000_000  # not ~110 MB
+    back = ReplayBuffer(300_000, obs, act, device="cpu", n_envs=16)
+    load_buffer(back, tmp_path / "replay.npz")
+    assert back.pos == rb.pos == 375 and not back.full
+    for name in ("observations", "next_observations", "actions", "rewards", "dones"):
+        assert np.array_equal(getattr(back, name), getattr(rb, name)), name
 
 
 def test_stage1_stops_at_convergence():

@@ -117,8 +117,8 @@ def to_float(df: pd.DataFrame, col: str, path: Path, required: bool, where_col: 
     return vals
 
 
-def require_filled(df: pd.DataFrame, path: Path, columns, where: dict[str, str] | None = None) -> None:
-    """Every listed column that the file has must be filled in every row."""
+def require_filled(df: pd.DataFrame, path: Path, columns, where: dict[str, str] | None = None, hint: str = "") -> None:
+    """Every listed column that the file has must be filled in every row (`hint` ends the error)."""
     import numpy as np
 
     where = where or {}
@@ -128,4 +128,4 @@ def require_filled(df: pd.DataFrame, path: Path, columns, where: dict[str, str] 
         empty = (df[col].astype(str).str.strip() == "").to_numpy()
         if empty.any():
             i = int(np.flatnonzero(empty)[0])
-            raise VkbdError(f"{path}: {row_label(path, i)}: column {where.get(col, col)} is empty")
+            raise VkbdError(f"{path}: {row_label(path, i)}: column {where.get(col, col)} is empty{hint}")

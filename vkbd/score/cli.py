@@ -88,8 +88,9 @@ def score_command(
                           mapping=mapping or [], layout=layout, bootstrap=bootstrap, seed=seed,
                           figures=out_dir is not None or report is not None)
     except ValidationError as exc:
-        raise VkbdError("\n".join(f"--{'.'.join(map(str, e['loc']))}: {e['msg'].removeprefix('Value error, ')}"
-                                  for e in exc.errors())) from None
+        # the option as typed: ScoreConfig's users_format is --users-format
+        raise VkbdError("\n".join(f"--{'.'.join(map(str, e['loc'])).replace('_', '-')}: "
+                                  f"{e['msg'].removeprefix('Value error, ')}" for e in exc.errors())) from None
     _check_outputs(out_dir, report, [model_traces, users, layout])
     result = run_score(cfg)
     # Everything is computed: now render all outputs (in memory), then write them.

@@ -116,11 +116,16 @@ def run_score(cfg: ScoreConfig, layout=None) -> ScoreResult:
     bcfg = BootstrapConfig(n_resamples=cfg.bootstrap, seed=cfg.seed)
 
     model = read_dataset(cfg.model_traces, "model")
-    users = (read_dataset(cfg.users, "users", mapping, form=cfg.users_format, condition=cfg.users_condition)
-             if cfg.users is not None else None)
     from vkbd.provenance import resolve_layout
 
     layout_path = resolve_layout(model.provenance, cfg.layout, model.path)
+    if layout is None:
+        layout = _load_layout(layout_path)
+    from vkbd.score.validate import validate
+
+    validate(model, layout)  # the layout's rule: the time and duration rules ran while reading
+    users = (read_dataset(cfg.users, "users", mapping, form=cfg.users_format, condition=cfg.users_condition,
+                          layout=layout) if cfg.users is not None else None)
     warnings = list(model.warnings) + (list(users.warnings) if users else [])
 
     pairs: list[tuple[str, object]] = []  # (condition, users-or-reference)
@@ -206,8 +211,6 @@ def run_score(cfg: ScoreConfig, layout=None) -> ScoreResult:
             warnings.append(f"{cond or NO_CONDITION}: model {note}")
 
     figures = {}
-    if layout is None:
-        layout = _load_layout(layout_path)
     if cfg.figures:
         from vkbd.score.figures import build_figures
 

@@ -18,6 +18,7 @@ import pandas as pd
 from vkbd import tables
 from vkbd.errors import VkbdError
 from vkbd.metrics import cer, mean_iki_ms, wpm
+from vkbd.score.validate import describe_times
 
 REQUIRED = ["participant", "phrase_id", "stimulus", "transcribed", "press_ms"]
 OPTIONAL = ["release_ms", "key_label", "keycode", "condition", "dataset"]
@@ -71,13 +72,15 @@ def read_keystrokes(path: Path, mapping: dict[str, str], users_condition: str | 
                 i = int(g["row"].iloc[int(np.flatnonzero(other)[0])])
                 raise VkbdError(f"{path}: {tables.row_label(path, i)}: test section {phrase} of participant "
                                 f"{participant} has more than one {where.get(col, col)}")
-        times = np.sort(g["press"].to_numpy(dtype=float))
+        in_rows = g["press"].to_numpy(dtype=float)  # presses must rise in the order of the rows
+        times = np.sort(in_rows)
         duration = float(times[-1] - times[0]) if len(times) > 1 else math.nan
         rows.append(dict(dataset=dataset, participant=participant, condition=g["condition"].iloc[0],
                          phrase_id=phrase, repeat=0, stimulus=stim, typed=final, duration_ms=duration,
                          wpm=wpm(final, duration / 1000.0) if np.isfinite(duration) else math.nan,
                          cer=cer(stim, final) if stim else math.nan, iki_ms=mean_iki_ms(times),
-                         backspace_share=float(g["backspace"].mean()), n_keystrokes=len(g)))
+                         backspace_share=float(g["backspace"].mean()), n_keystrokes=len(g), n_touches=len(g),
+                         **describe_times(in_rows, g["row"].to_numpy())))
     phrases = pd.DataFrame(rows)
     ids = pd.factorize(phrases["phrase_id"])[0] if not _all_int(phrases["phrase_id"]) else None
     phrases["phrase_id"] = ids if ids is not None else phrases["phrase_id"].astype(int)

@@ -19,6 +19,7 @@ from vkbd import provenance, tables
 from vkbd.errors import VkbdError
 from vkbd.metrics import cer, mean_iki_ms, wpm
 from vkbd.files import sha256_of
+from vkbd.score.validate import describe_rows, describe_times, validate
 
 TOUCH_REQUIRED = ["participant", "phrase_id", "stimulus", "touch_index", "t_ms", "key"]
 TOUCH_OPTIONAL = ["dataset", "condition", "repeat", "x_m", "y_m", "intended", "hand"]
@@ -49,6 +50,8 @@ class Dataset:
     warnings: list[str] = field(default_factory=list)
     skipped_participants: list[str] = field(default_factory=list)
     n_unusable_phrases: int = 0
+    n_invalid_phrases: int = 0  # left out by vkbd.score.validate's rules
+    participants_read: list[str] = field(default_factory=list)  # before any phrase was left out
     provenance: dict | None = None  # what a vkbd trace file records (vkbd.provenance); None for user data
 
     def conditions(self) -> list[str]:
@@ -131,9 +134,10 @@ def detect_form(cols: list[str]) -> str | None:
 
 
 def read_dataset(path: str | Path, role: str, mapping: dict[str, str] | None = None, form: str = "auto",
-                 condition: str | None = None) -> Dataset:
+                 condition: str | None = None, layout=None) -> Dataset:
     """Read one file (either form, or a keystroke log with `form="keystrokes"`), validate it, and compute
-    per-phrase metrics as docs/traces.md says. `condition` labels rows of a file without a condition column."""
+    per-phrase metrics as docs/traces.md says. `condition` labels rows of a file without a condition column;
+    with `layout`, stimuli it cannot type are one of the rules (vkbd.score.validate)."""
     path = Path(path)
     what = "model traces" if role == "model" else "user data"
     mapping = dict(mapping or {})
@@ -143,6 +147,7 @@ def read_dataset(path: str | Path, role: str, mapping: dict[str, str] | None = N
         ds = read_keystrokes(path, mapping, condition)
         ds.sha256 = sha256_of(path)
         ds.mapped = {new: old for old, new in mapping.items()}
+        validate(ds, layout, {"time": _mapped("press_ms", mapping)})
         _check_plausible(ds)
         _drop_unusable(ds)
         return ds
@@ -186,9 +191,16 @@ def read_dataset(path: str | Path, role: str, mapping: dict[str, str] | None = N
             if extra is not None:
                 extra["condition"] = condition
         ds.has_condition = True
+    validate(ds, layout, {"time": _mapped("t_ms", mapping), "duration": _mapped("duration_ms", mapping)})
     _check_plausible(ds)
     _drop_unusable(ds)
     return ds
+
+
+def _mapped(col: str, mapping: dict[str, str]) -> str:
+    """A column in the user's words: `col (mapped from OLD)` when --map renamed it."""
+    old = {new: o for o, new in mapping.items()}.get(col)
+    return f"{col} (mapped from {old})" if old else col
 
 
 # Values no person produces: almost always a unit error (seconds for ms) or a broken log.
@@ -230,11 +242,8 @@ def _text(df: pd.DataFrame, col: str, default: str = "") -> pd.Series:
 
 def _ids(df: pd.DataFrame, path: Path, where: dict[str, str]) -> tuple[pd.Series, pd.Series, pd.Series]:
     """participant (prefixed by dataset when a file mixes datasets), condition, and the nonempty check."""
+    tables.require_filled(df, path, ["participant"], where)
     participant = _text(df, "participant").str.strip()
-    empty = participant == ""
-    if empty.any():
-        i = int(np.flatnonzero(empty.to_numpy())[0])
-        raise VkbdError(f"{path}: {_line(path, i)}: column {where.get('participant', 'participant')} is empty")
     dataset = _text(df, "dataset").str.strip()
     if dataset.nunique() > 1:
         participant = dataset + "/" + participant
@@ -269,14 +278,8 @@ def _from_touches(df: pd.DataFrame, path: Path, role: str, where: dict[str, str]
         "key": _text(df, "key"),
         "row": np.arange(len(df)),
     })
-    if (df["phrase_id"].astype(str).str.strip() == "").any():
-        i = int(np.flatnonzero((df["phrase_id"].astype(str).str.strip() == "").to_numpy())[0])
-        raise VkbdError(f"{path}: {_line(path, i)}: column {where.get('phrase_id', 'phrase_id')} is empty")
-    empty_key = t["key"].str.len() == 0
-    if empty_key.any():
-        i = int(np.flatnonzero(empty_key.to_numpy())[0])
-        raise VkbdError(f"{path}: {_line(path, i)}: column {where.get('key', 'key')} is empty "
-                        f"(use 'space' for the space bar)")
+    tables.require_filled(df, path, ["phrase_id"], where)
+    tables.require_filled(df, path, ["key"], where, hint=" (use 'space' for the space bar)")
     bad_key = (t["key"].str.len() != 1) & (t["key"] != SPACE)
     if bad_key.any():
         i = int(np.flatnonzero(bad_key.to_numpy())[0])
@@ -303,13 +306,7 @@ def _from_touches(df: pd.DataFrame, path: Path, role: str, where: dict[str, str]
             i = int(dup["row"].iloc[0])
             raise VkbdError(f"{path}: {_line(path, i)}: touch_index {int(dup['touch_index'].iloc[0])} appears "
                             f"twice in phrase {key[3]} of participant {key[1]} (repeat {key[4]})")
-        times = g["t_ms"].to_numpy(dtype=float)
-        back = np.flatnonzero(np.diff(times) < 0)
-        if back.size:
-            i = int(g["row"].iloc[int(back[0]) + 1])
-            raise VkbdError(f"{path}: {_line(path, i)}: t_ms goes back in time ({times[back[0]]:g} -> "
-                            f"{times[back[0] + 1]:g} ms) within phrase {key[3]} of participant {key[1]} "
-                            f"(repeat {key[4]}); touches must be in time order of touch_index")
+        times = g["t_ms"].to_numpy(dtype=float)  # in touch_index order: the order they must rise in
         typed = "".join(g["char"])
         stimulus = str(stims[0])
         duration = float(times[-1] - times[0])
@@ -319,15 +316,18 @@ def _from_touches(df: pd.DataFrame, path: Path, role: str, where: dict[str, str]
                          cer=cer(stimulus, typed) if stimulus else math.nan,
                          iki_ms=mean_iki_ms(times), n_touches=len(g),
                          # the simulator's characters without a touch (time limit); people's are errors
-                         timeouts=max(0, len(stimulus) - len(g)) if role == "model" else 0))
+                         timeouts=max(0, len(stimulus) - len(g)) if role == "model" else 0,
+                         **describe_times(times, g["row"].to_numpy())))
     phrases = pd.DataFrame(rows)
     diffs = t.groupby(group, sort=False)["t_ms"].diff()
-    intervals = pd.DataFrame({"participant": t["participant"], "condition": t["condition"], "iki_ms": diffs})
+    intervals = pd.DataFrame({"participant": t["participant"], "condition": t["condition"],
+                              "phrase_id": t["phrase_id"], "repeat": t["repeat"], "iki_ms": diffs})
     intervals = intervals[np.isfinite(intervals["iki_ms"].to_numpy(dtype=float))].reset_index(drop=True)
     touches = None
     if has_xy:
         ok = np.isfinite(t["x_m"].to_numpy()) & np.isfinite(t["y_m"].to_numpy())
-        touches = t.loc[ok, ["participant", "condition", "x_m", "y_m", "target", "key", "t_ms"]].reset_index(drop=True)
+        touches = t.loc[ok, ["participant", "condition", "phrase_id", "repeat", "x_m", "y_m", "target", "key",
+                             "t_ms"]].reset_index(drop=True)
     return Dataset(path=path, role=role, form="per-touch", n_rows=0, sha256="", phrases=phrases,
                    touches=touches, intervals=intervals, has_condition="condition" in df.columns)
 
@@ -361,7 +361,7 @@ def _from_phrases(df: pd.DataFrame, path: Path, role: str, where: dict[str, str]
         dataset=dataset, participant=participant, condition=condition,
         phrase_id=_int_col(df, "phrase_id", path, where, default=-1) if "phrase_id" in df.columns else np.arange(n),
         repeat=_int_col(df, "repeat", path, where), stimulus=stimulus, typed=typed, duration_ms=duration,
-        wpm=wpms, cer=cers, iki_ms=iki))
+        wpm=wpms, cer=cers, iki_ms=iki, n_touches=n_touches, **describe_rows(n)))
     if "timeouts" in df.columns and role == "model":
         phrases["timeouts"] = np.nan_to_num(_numeric(df, "timeouts", path, False, "timeouts")).astype(int)
     return Dataset(path=path, role=role, form="per-phrase", n_rows=0, sha256="", phrases=phrases,
@@ -379,6 +379,9 @@ def _drop_unusable(ds: Dataset) -> None:
                            f"(empty stimulus, fewer than two characters typed, or no positive duration/WPM) "
                            f"and are left out")
     per_participant = p.groupby("participant", sort=True)["usable"].any()
+    # participants whose every phrase broke a rule of vkbd.score.validate count as skipped too
+    per_participant = per_participant.reindex(sorted(set(per_participant.index) | set(ds.participants_read)),
+                                              fill_value=False)
     skipped = per_participant[~per_participant].index.tolist()
     ds.skipped_participants = [str(s) for s in skipped]
     if skipped:

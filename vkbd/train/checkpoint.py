@@ -68,9 +68,7 @@ def save_checkpoint(run: Path, model: SAC, state: dict) -> None:
             "log_ent_coef": model.log_ent_coef.detach().clone(),
             "ent_opt": model.ent_coef_optimizer.state_dict()}
     torch.save(nets, tmp / "nets.pt")
-    rb = model.replay_buffer
-    np.savez(tmp / "replay.npz", **{f: getattr(rb, f) for f in _BUFFER_FIELDS},
-             pos=np.array(rb.pos), full=np.array(rb.full))
+    save_buffer(model.replay_buffer, tmp / "replay.npz")
     state = dict(state, num_timesteps=int(model.num_timesteps), n_updates=int(model._n_updates))
     (tmp / "state.json").write_text(json.dumps(state, indent=2))
     (tmp / COMPLETE).write_text("")
@@ -79,6 +77,23 @@ def save_checkpoint(run: Path, model: SAC, state: dict) -> None:
         final.rename(old)
     tmp.rename(final)
     shutil.rmtree(old, ignore_errors=True)
+
+
+def save_buffer(rb, path: Path) -> None:
+    """The replay buffer's filled rows only: a short run's checkpoint is as large as its transitions, not
+    as the buffer's capacity (300k transitions, about 110 MB, whatever the run's length)."""
+    used = rb.buffer_size if rb.full else rb.pos
+    np.savez(path, **{f: getattr(rb, f)[:used] for f in _BUFFER_FIELDS}, pos=np.array(rb.pos),
+             full=np.array(rb.full))
+
+
+def load_buffer(rb, path: Path) -> None:
+    """What save_buffer wrote, back into a buffer of the same capacity (rows beyond stay as allocated)."""
+    with np.load(path, allow_pickle=False) as z:
+        for name in _BUFFER_FIELDS:
+            saved = z[name]
+            getattr(rb, name)[:len(saved)] = saved
+        rb.pos, rb.full = int(z["pos"]), bool(z["full"])
 
 
 def load_checkpoint(ckpt: Path, model: SAC, with_buffer: bool = True) -> dict:
@@ -92,11 +107,7 @@ def load_checkpoint(ckpt: Path, model: SAC, with_buffer: bool = True) -> dict:
     model.ent_coef_optimizer.load_state_dict(nets["ent_opt"])
     state = json.loads((ckpt / "state.json").read_text())
     if with_buffer:
-        rb = model.replay_buffer
-        with np.load(ckpt / "replay.npz", allow_pickle=False) as z:
-            for name in _BUFFER_FIELDS:
-                getattr(rb, name)[...] = z[name]
-            rb.pos, rb.full = int(z["pos"]), bool(z["full"])
+        load_buffer(model.replay_buffer, ckpt / "replay.npz")
         model.num_timesteps = state["num_timesteps"]
         model._n_updates = state["n_updates"]  # SB3 keeps the update count only here
     return state
@@ -109,8 +120,10 @@ class RunLock:
     def __init__(self, run: Path):
         self.path = run / ".lock"
         self.fh = None
+        self.created = False
 
     def __enter__(self) -> "RunLock":
+        self.created = not self.path.parent.exists()
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.fh = open(self.path, "a+")
         try:
@@ -128,6 +141,11 @@ class RunLock:
         return self
 
     def __exit__(self, *exc) -> None:
-        if self.fh is not None:
-            fcntl.flock(self.fh, fcntl.LOCK_UN)
-            self.fh.close()
+        if self.fh is None:
+            return
+        run = self.path.parent
+        if self.created and [p.name for p in run.iterdir()] == [self.path.name]:
+            self.path.unlink()  # a run that wrote nothing (it failed first) leaves no directory behind
+            run.rmdir()
+        fcntl.flock(self.fh, fcntl.LOCK_UN)
+        self.fh.close()

@@ -65,6 +65,7 @@ def train_command(
     ent_coef: Optional[float] = typer.Option(None, "--ent-coef", help="initial entropy coefficient, auto-tuned from there (default 0.1)"),
     critic_warmup: Optional[int] = typer.Option(None, "--critic-warmup", help="stage-2 env steps with the actor frozen while the critics learn (default 20000)"),
     export: Optional[Path] = typer.Option(None, "--export", help="also copy the shipped policy here (with --condition all: EXPORT/<condition>)"),
+    force: bool = typer.Option(False, "--force", help="let --export replace a policy already there"),
 ) -> None:
     """Train a typing policy from nothing; the policy lands in OUT/policy (actor.safetensors + metadata.json)."""
     from vkbd.model.compile import check_condition
@@ -90,6 +91,11 @@ def train_command(
     if condition == ALL:
         if resume or init_from is not None:
             raise VkbdError("--condition all trains from nothing; resume or continue each condition's run on its own")
+        if export is not None:
+            from vkbd.model.compile import CONDITIONS
+
+            for cond in CONDITIONS:
+                _check_export(export / cond, force)
         _train_all(out or Path("runs"), export)
         return
     if stages == [2] and init_from is None and not resume:
@@ -98,6 +104,8 @@ def train_command(
         raise VkbdError(f"--init-from: {init_from} holds no complete training checkpoint")
     if init_from is not None and stages != [2]:
         raise VkbdError("--init-from goes with --stage 2 (it continues a run that trained stage 1)")
+    if export is not None:
+        _check_export(export, force)
 
     from vkbd.paths import default_layout_path
     from vkbd.train.checkpoint import RunLock, has_checkpoint, read_state
@@ -131,9 +139,11 @@ def train_command(
         if resume:
             if not has_checkpoint(run_dir):
                 raise VkbdError(f"--resume: no checkpoint in {run_dir}")
-            saved = read_state(run_dir)["config"]
+            state = read_state(run_dir)
+            saved = state["config"]
             saved.update(out=str(run_dir))
             cfg = TrainConfig(**merge_resume(saved, overrides))
+            _check_unfinished(run_dir, state, cfg)
         else:
             if has_checkpoint(run_dir):
                 raise VkbdError(f"{run_dir}: already holds a training run; use --resume to continue it or choose another --out")
@@ -147,6 +157,26 @@ def train_command(
         typer.echo(f"{cfg.condition} stage {s}: {done['steps']} steps, tolerance {done['tolerance_m'] * 1000:.1f} mm, "
                    f"success {done['success_rate']:.1%}, {done.get('wall_s', 0):.0f} s")
     typer.echo(f"policy: {chosen}" + (f" (copied to {export})" if export else ""))
+
+
+def _check_unfinished(run_dir: Path, state: dict, cfg) -> None:
+    """--resume of a run that trained all its stages has nothing to do unless --steps asks for more."""
+    last = str(cfg.stages[-1])
+    done = state["stage_done"].get(last)
+    if state["stage_index"] >= len(cfg.stages) and done and cfg.steps[int(last)] <= done["steps"]:
+        raise VkbdError(f"--resume: {run_dir} has finished training (stage {last}: {done['steps']} steps); its "
+                        f"policy is in {run_dir / 'policy'}; give --steps N above {done['steps']} to train "
+                        f"its last stage further")
+
+
+def _check_export(dst: Path, force: bool) -> None:
+    """--export never replaces a policy silently: refused before any training unless --force."""
+    held = [n for n in ("actor.safetensors", "metadata.json") if (dst / n).exists()]
+    if held and not force:
+        raise VkbdError(f"--export {dst}: already holds a policy ({', '.join(held)}); pass --force to replace it, "
+                        f"or export elsewhere")
+    if dst.exists() and not dst.is_dir():
+        raise VkbdError(f"--export {dst}: is a file, not a directory")
 
 
 def _run(cfg, resume: bool):
