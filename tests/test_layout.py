@@ -280,3 +280,19 @@ def test_help_lists_the_subcommands():
     assert proc.returncode == 0
     for cmd in ("layout", "train", "simulate", "score", "tune"):
         assert cmd in proc.stdout
+
+
+def test_a_space_key_with_a_bad_field_is_not_called_missing(tmp_path):
+    data = json.loads((ROOT / "layouts/dudley2019-hex.json").read_text())
+    data["keys"][0]["x"] = float("nan")  # the explicit space bar
+    path = tmp_path / "kb.json"
+    path.write_text(json.dumps(data))  # json writes NaN, as a hand-edited file may hold it
+    r = invoke("layout", "validate", path)
+    assert_user_error(r, "keys[0] (key 'space').x")
+    assert "no 'space' key" not in r.stderr
+
+
+def test_show_refuses_a_format_it_cannot_write_before_drawing(tmp_path):
+    r = invoke("layout", "show", ROOT / "layouts/dudley2019-hex.json", "-o", tmp_path / "layout.xyz")
+    assert_user_error(r, "-o", "layout.xyz", "expected one of", ".png", ".svg", ".pdf")
+    assert not list(tmp_path.iterdir())

@@ -97,3 +97,11 @@ def test_build_from_shared_corpora(tmp_path):
     assert meta.n_words > 100_000
     lms = load_lms(tmp_path / "lm")
     assert lms.word.logprob(["said", "the"], "king") > lms.word.logprob(["said", "the"], "mat")
+
+
+def test_a_corpus_that_is_not_utf8_is_refused_like_layouts_and_phrases(tmp_path):
+    latin1 = tmp_path / "l.txt"
+    latin1.write_bytes("the café was open and the crème was fresh\n".encode("latin-1"))
+    with pytest.raises(VkbdError, match=r"l.txt: corpus is not UTF-8 text \(byte 7\)"):
+        build_from_corpus([latin1], tmp_path / "lm")
+    assert not (tmp_path / "lm").exists()

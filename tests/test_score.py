@@ -382,6 +382,9 @@ def test_cli_option_errors(tmp_path, hand):
     model, users = hand
     assert_user_error(score_cli(model), "--users USERS.csv, or --reference NAME")
     assert_user_error(score_cli(model, "--users", users, "--reference", "dudley2019-surface"), "exclude each other")
+    r = score_cli(model, "--users", users, "--users-format", "tsv")
+    assert_user_error(r, "--users-format: Input should be 'auto' or 'keystrokes'")
+    assert "users_format" not in r.stderr
     assert_user_error(score_cli(model, "--reference", "dudley"), "unknown reference")
     assert_user_error(score_cli(model, "--users", users, "--by", "stimulus"), "--by 'stimulus'")
     assert_user_error(score_cli(model, "--users", users, "--by", "condition"), "no condition column")

@@ -275,3 +275,17 @@ def test_simulate_and_score_print_the_same_intervals_inside_the_range(tmp_path):
             (mean, lo, hi), name
         v = table[col].dropna().to_numpy() * scale
         assert round(v.min(), digits) <= lo <= mean <= hi <= round(v.max(), digits) and lo >= 0
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (("--seed", "-1"), "--seed: expected 0 or a positive integer, got -1"),
+    (("--workers", "-1"), "--workers: expected 0 (one per core) or a positive count, got -1"),
+    (("--figures", "figs", "--kde-word", "xyz1"), "--kde-word 'xyz1': the layout cannot type '1'"),
+])
+def test_bad_numbers_and_words_are_refused_before_any_work(tmp_path, random_policy, args, fragment):
+    phrases = tmp_path / "p.txt"
+    phrases.write_text("ab\n")
+    r = invoke("simulate", ROOT / "layouts/dudley2019-hex.json", phrases, "--policy", random_policy, *args,
+               cwd=tmp_path)
+    assert_user_error(r, fragment)
+    assert "simulating" not in r.stderr and sorted(p.name for p in tmp_path.iterdir()) == ["p.txt"]

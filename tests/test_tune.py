@@ -13,7 +13,7 @@ from vkbd.decode.session import Session, SessionSpec
 from conftest import hex_qwerty_keymap
 from vkbd.decode.synthetic import SyntheticConfig, synthesize
 from vkbd.errors import VkbdError
-from vkbd.tune.tuner import SerialExecutor, TuneConfig, random_params, tune, win_rate
+from vkbd.tune.tuner import PARAM_NAMES, SerialExecutor, TuneConfig, random_params, tune, win_rate
 
 PHRASES = ["my watch fell in the water", "the quick brown fox jumps over the lazy dog",
            "we are subjects and must obey", "this is a very good idea", "prevailing wind from the east",
@@ -53,6 +53,8 @@ def test_tuning_beats_defaults_and_resumes(traces):
     hist2 = pd.read_csv(out / "history.csv")
     assert len(hist2) == 24
     pd.testing.assert_frame_equal(hist2.iloc[:8], hist)  # resumed, not restarted
+    again = hist2.iloc[8:][PARAM_NAMES].round(9).merge(hist[PARAM_NAMES].round(9))
+    assert again.empty, again  # no point evaluated twice (a resumed optimizer once re-drew the first ones)
     assert hist2["round"].max() == 3
     for name, (lo, hi) in DOMAINS.items():
         assert hist2[name].between(lo, hi).all()

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import typer
 
+from vkbd.errors import VkbdError
 from vkbd.layout.io import load_layout
 from vkbd.files import atomic_write, check_output
 
@@ -41,8 +42,12 @@ def compile_(layout: Path = typer.Argument(..., help="layout JSON file"),
 def show(layout: Path = typer.Argument(..., help="layout JSON file"),
          output: Path = typer.Option(Path("layout.png"), "-o", "--output", help="PNG/SVG/PDF to write")) -> None:
     """Draw the layout (key outlines and labels, axes in metres)."""
-    from vkbd.layout.draw import save_layout_figure
+    from vkbd.layout.draw import image_formats, save_layout_figure
 
+    formats = image_formats()
+    if output.suffix.lower().lstrip(".") not in formats:
+        raise VkbdError(f"-o {output}: the figure's format is told by its name's ending; expected one of "
+                        f"{', '.join('.' + f for f in sorted(formats))}")
     check_output(output, "-o", [layout])
     save_layout_figure(load_layout(layout), output)
     typer.echo(f"wrote {output}")

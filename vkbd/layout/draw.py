@@ -32,6 +32,13 @@ def draw_layout(layout: Layout, ax=None, labels: bool = True, facecolor="white",
     return ax
 
 
+def image_formats() -> set[str]:
+    """File endings matplotlib can write (png, svg, pdf, ...)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return set(FigureCanvasBase.get_supported_filetypes())
+
+
 def save_layout_figure(layout: Layout, path: str | Path) -> Path:
     fig, ax = plt.subplots(figsize=(8, 3.2))
     draw_layout(layout, ax)

@@ -58,10 +58,13 @@ def layout_problems(data, source: str) -> tuple[Layout | None, list[str]]:
         return None, [f"{source}: expected a JSON object with name, pose and keys or rows"]
     problems: list[str] = []
     good = []
+    invalid_labels = set()
     for where, entry in _key_entries(data, source, problems):
         try:
             good.append(Key.model_validate(entry))
         except ValidationError as exc:
+            if isinstance(entry, dict) and isinstance(entry.get("label"), str):
+                invalid_labels.add(entry["label"])
             for err in exc.errors():
                 field = _where(tuple(err["loc"]))
                 label = entry.get("label") if isinstance(entry, dict) else None
@@ -70,7 +73,7 @@ def layout_problems(data, source: str) -> tuple[Layout | None, list[str]]:
     rest = {k: v for k, v in data.items() if k not in ("rows", "keys")}
     if "keys" in data and not isinstance(data["keys"], list):
         problems.append(f"{source}: keys: expected a list of keys")
-    problems += [f"{source}: {p}" for p in structural_problems(good)]
+    problems += [f"{source}: {p}" for p in structural_problems(good, invalid_labels)]
     try:
         Layout.model_validate({**rest, "keys": [k.model_dump() for k in good]})
     except ValidationError as exc:

@@ -124,15 +124,16 @@ class RowBlock(BaseModel):
         return keys
 
 
-def structural_problems(keys: list[Key]) -> list[str]:
-    """Every duplicate label, overlap and a missing space bar: one line each."""
+def structural_problems(keys: list[Key], invalid_labels: set[str] = frozenset()) -> list[str]:
+    """Every duplicate label, overlap and a missing space bar: one line each. `invalid_labels`: labels of
+    keys already reported as invalid (a space key with a bad field is not a missing one)."""
     problems = []
     seen: dict[str, int] = {}
     for i, k in enumerate(keys):
         if k.label in seen:
             problems.append(f"duplicate label {k.label!r}")
         seen.setdefault(k.label, i)
-    if SPACE not in seen:
+    if SPACE not in seen and SPACE not in invalid_labels:
         problems.append("layout has no 'space' key")
     outlines = [k.outline() for k in keys]
     for i in range(len(keys)):

@@ -38,7 +38,10 @@ def read_corpus(path: str | Path) -> str:
     if not path.is_file():
         raise VkbdError(f"{path}: corpus file not found")
     try:
-        text = path.read_text(encoding="utf-8", errors="replace")
+        text = path.read_bytes().decode("utf-8-sig")  # as layouts and phrases: UTF-8 or refused
+    except UnicodeDecodeError as exc:
+        raise VkbdError(f"{path}: corpus is not UTF-8 text (byte {exc.start}); convert it, e.g. "
+                        f"iconv -f latin1 -t utf-8") from None
     except OSError as exc:
         raise VkbdError(f"{path}: cannot read corpus: {exc.strerror}") from None
     if not WORD_RE.search(normalise(text)):

@@ -10,7 +10,7 @@ import typer
 
 from vkbd.errors import VkbdError
 from vkbd.simulate.options import (Condition, Hands, Lowercase, PolicyDir, Repeats, Seed, SkipUnsupported,
-                                   check_hands_repeats)
+                                   check_counts)
 
 
 def _outputs(output: Path | None, phrases: Path, builtin: bool) -> tuple[Path, Path]:
@@ -62,7 +62,7 @@ def simulate_command(
     from vkbd.simulate.summary import add_timeouts, stall_warning, summary_table
 
     check_condition(condition)
-    check_hands_repeats(hands, repeats)
+    check_counts(hands, repeats, seed, workers)
     if video is not None and video.suffix != ".mp4":
         raise VkbdError(f"--video {video}: expected an .mp4 file name")
     layout_path = layout or default_layout_path()
@@ -74,7 +74,10 @@ def simulate_command(
     check_output(traces_path, "-o", inputs)
     check_output(phrases_out, "-o (its per-phrase table)", inputs)
     if figures is not None:
+        from vkbd.simulate.engine import check_kde_word
+
         check_output(figures, "--figures", inputs, directory=True)
+        check_kde_word(lay, kde_word)
     if video is not None:
         check_output(video, "--video", inputs)
     texts, _, warnings = read_phrases(phrases_path, lay, lowercase=lowercase, skip_unsupported=skip_unsupported)

@@ -227,15 +227,20 @@ def simulate(layout: Layout, phrases: list[str], policy_dir, cfg: SimConfig, pro
     return tdf, pdf
 
 
-def word_trajectories(layout: Layout, condition: str, policy_dir, word: str, repeats: int, seed: int = 0,
-                      hands: int = 2) -> np.ndarray:
-    """Fingertip positions (keyboard frame, x y; left hand reflected back) while typing `word` `repeats` times."""
+def check_kde_word(layout: Layout, word: str) -> None:
+    """The trajectory-density figure's word must be typable on the layout (checked before any work)."""
     from vkbd.errors import VkbdError
 
-    policy = load_policy(policy_dir, condition)
     bad = sorted({c for c in word if c not in layout.chars})
     if bad or not word:
         raise VkbdError(f"--kde-word {word!r}: the layout cannot type {', '.join(map(repr, bad)) or 'an empty word'}")
+
+
+def word_trajectories(layout: Layout, condition: str, policy_dir, word: str, repeats: int, seed: int = 0,
+                      hands: int = 2) -> np.ndarray:
+    """Fingertip positions (keyboard frame, x y; left hand reflected back) while typing `word` `repeats` times."""
+    check_kde_word(layout, word)
+    policy = load_policy(policy_dir, condition)
     index = {k.label: i for i, k in enumerate(layout.keys)}
     labels = [layout.label_of(c) for c in word]
     hand_of = assign_hands(labels, layout, hands)

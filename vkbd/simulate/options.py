@@ -20,9 +20,13 @@ Lowercase = Annotated[bool, typer.Option("--lowercase", help="fold phrases to lo
 SkipUnsupported = Annotated[bool, typer.Option("--skip-unsupported", help="skip phrases the layout cannot type")]
 
 
-def check_hands_repeats(hands: int, repeats: int) -> None:
-    """The two counts both commands take, checked before any work starts."""
+def check_counts(hands: int, repeats: int, seed: int = 0, workers: int = 0) -> None:
+    """The numbers both commands take, checked before any work starts."""
     if hands not in (1, 2):
         raise VkbdError(f"--hands: expected 1 or 2, got {hands}")
     if repeats < 1:
         raise VkbdError(f"--repeats: expected at least 1, got {repeats}")
+    if seed < 0:
+        raise VkbdError(f"--seed: expected 0 or a positive integer, got {seed}")
+    if workers < 0:
+        raise VkbdError(f"--workers: expected 0 (one per core) or a positive count, got {workers}")

@@ -44,6 +44,9 @@ def sweep_command(
     from vkbd.sweep.report import write_report
     from vkbd.sweep.runner import SweepConfig, open_output, plan_sweep, run_tasks
 
+    from vkbd.simulate.options import check_counts
+
+    check_counts(hands, repeats, seed, workers)
     specs = parse_params(param)
     if scheduler is not None and workers:
         raise VkbdError("--workers: not used with --scheduler (the cluster has its own workers)")

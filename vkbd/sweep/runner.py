@@ -65,11 +65,11 @@ def plan_sweep(cfg: SweepConfig) -> Plan:
     from vkbd.model.compile import check_condition
     from vkbd.paths import shipped_policy_dir
     from vkbd.policy.io import load_policy
-    from vkbd.simulate.options import check_hands_repeats
+    from vkbd.simulate.options import check_counts
     from vkbd.simulate.phrases import read_phrases
 
     check_condition(cfg.condition)
-    check_hands_repeats(cfg.hands, cfg.repeats)
+    check_counts(cfg.hands, cfg.repeats, cfg.seed)
     if cfg.shard_size < 1:
         raise VkbdError(f"--shard-size: expected at least 1 phrase per task, got {cfg.shard_size}")
     base = load_layout(cfg.layout, check_arm_reach=False)  # only the variants have to be reachable

@@ -172,8 +172,11 @@ def tune(spec: SessionSpec, cfg: TuneConfig, out: Path, eval_spec: SessionSpec |
         history = pd.DataFrame(columns=HISTORY_COLUMNS)
     out.mkdir(parents=True, exist_ok=True)
 
+    # A resumed run draws from a stream of its own: with the first run's seed its random initial points
+    # would repeat those already evaluated (the optimizer's generator starts over).
+    random_state = np.random.RandomState([cfg.seed, len(history)]) if len(history) else cfg.seed
     opt = Optimizer(search_space(), base_estimator="GP", acq_func="gp_hedge", acq_optimizer="lbfgs",
-                    random_state=cfg.seed)
+                    random_state=random_state)
     if len(history):
         with single_blas_thread():
             opt.tell([DecoderParams.plain_list(r) for r in history[PARAM_NAMES].itertuples(index=False)],
