@@ -1,5 +1,10 @@
 
 import os
+import re
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -251,8 +256,6 @@ def test_unwritable_output_location_is_named_before_any_work(tmp_path, monkeypat
 def test_simulate_and_score_print_the_same_intervals_inside_the_range(tmp_path):
     """One interval method: `vkbd score` on simulate's traces gives simulate's intervals (to the printed
     digits), every one inside the phrases' range, and a 2-phrase run says its intervals are unreliable."""
-    import re
-
     from vkbd.score.core import ScoreConfig, run_score
 
     phrases = tmp_path / "p.txt"
@@ -289,3 +292,64 @@ def test_bad_numbers_and_words_are_refused_before_any_work(tmp_path, random_poli
                cwd=tmp_path)
     assert_user_error(r, fragment)
     assert "simulating" not in r.stderr and sorted(p.name for p in tmp_path.iterdir()) == ["p.txt"]
+
+
+def _descendants(pid: int) -> set[int]:
+    found, todo = set(), [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            kids = Path(f"/proc/{p}/task/{p}/children").read_text().split()
+        except OSError:
+            continue
+        found |= set(map(int, kids))
+        todo += map(int, kids)
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _start_two_worker_simulation(tmp_path):
+    """`vkbd simulate --workers 2` in its own process group, once both workers are simulating."""
+    phrases = tmp_path / "p.txt"
+    phrases.write_text("the cat sat on a warm mat\nplease call me after lunch\n")
+    proc = subprocess.Popen([sys.executable, "-m", "vkbd", "simulate", ROOT / "layouts/dudley2019-hex.json", phrases,
+                             "-o", tmp_path / "t.csv", "--workers", "2", "--repeats", "40"], cwd=ROOT, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    t0 = time.monotonic()
+    while len(_descendants(proc.pid)) < 2 and time.monotonic() - t0 < 120:
+        time.sleep(0.1)
+    time.sleep(3.0)  # the workers import torch and start typing
+    kids = _descendants(proc.pid)
+    assert len(kids) >= 2, kids
+    return proc, kids
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs /proc")
+def test_kill_9_of_simulate_leaves_no_process_behind(tmp_path):
+    proc, kids = _start_two_worker_simulation(tmp_path)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=30)
+    t0 = time.monotonic()
+    while any(map(_alive, kids)) and time.monotonic() - t0 < 10:
+        time.sleep(0.1)
+    assert not [k for k in kids if _alive(k)], "children of a killed simulate outlived it by 10 s"
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs /proc")
+def test_ctrl_c_stops_simulate_within_two_seconds_and_says_what_was_kept(tmp_path):
+    (tmp_path / "t.csv").write_text("earlier traces")
+    proc, kids = _start_two_worker_simulation(tmp_path)
+    t0 = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal sends: the whole foreground group
+    _, err = proc.communicate(timeout=30)
+    assert time.monotonic() - t0 < 3.0 and proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted after" in err and "nothing was written" in err, err
+    assert re.search(r"interrupted after [1-9]\d* of 2040 characters", err), err  # progress ran inside the chunk
+    assert (tmp_path / "t.csv").read_text() == "earlier traces" and not (tmp_path / "t-phrases.csv").exists()
+    assert not [k for k in kids if _alive(k)]

@@ -55,7 +55,7 @@ def simulate_command(
     from vkbd.model.compile import check_condition
     from vkbd.paths import default_layout_path, shipped_policy_dir
     from vkbd.policy.io import load_policy
-    from vkbd.simulate.engine import SimConfig, simulate
+    from vkbd.simulate.engine import SimConfig, n_characters, simulate
     from vkbd.simulate.phrases import BUILTIN_PHRASES, read_phrases
     from vkbd import provenance
     from vkbd.files import check_output
@@ -88,10 +88,23 @@ def simulate_command(
     pol = load_policy(policy_dir, condition)  # fail fast, before any work
     cfg = SimConfig(condition=condition, hands=hands, repeats=repeats, seed=seed, workers=workers)
     t0 = time.monotonic()
-    with Progress(TextColumn("simulating"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                  console=console) as progress:
-        task = progress.add_task("phrases", total=len(texts) * repeats)
-        touches, table = simulate(lay, texts, policy_dir, cfg, progress=lambda n: progress.advance(task, n))
+    total = n_characters(texts, repeats)
+    done = [0]
+    try:
+        with Progress(TextColumn("simulating"), BarColumn(), MofNCompleteColumn(), TextColumn("characters"),
+                      TimeElapsedColumn(), console=console) as progress:
+            task = progress.add_task("characters", total=total)
+
+            def advance(n: int) -> None:
+                done[0] += n
+                progress.advance(task, n)
+
+            touches, table = simulate(lay, texts, policy_dir, cfg, progress=advance)
+    except KeyboardInterrupt:
+        kept = [str(p) for p in (traces_path, phrases_out) if p.exists()]
+        console.print(f"interrupted after {done[0]} of {total} characters ({time.monotonic() - t0:.1f} s): nothing "
+                      f"was written" + (f"; {' and '.join(kept)} as they were" if kept else ""), highlight=False)
+        raise typer.Exit(130)
     wall = time.monotonic() - t0
     prov = provenance.for_simulation(layout_path, lay.name, pol, seed)
     table = add_timeouts(table)

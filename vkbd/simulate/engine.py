@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,6 +27,7 @@ from vkbd.env.noise import MotorNoise
 from vkbd.env.stimuli import JobQueue
 from vkbd.layout.schema import SPACE, Layout, mirror_keyboard_xy, mirror_layout
 from vkbd.policy.io import LoadedPolicy, load_policy
+from vkbd.simulate import pool
 from vkbd.simulate.hands import LEFT, RIGHT, assign_hands
 
 BETA = 141.28 / 170.0  # hand-alternating / same-hand IKI ratio for non-touch-typists (Feit et al. 2016)
@@ -67,11 +67,11 @@ def policy_task(policy: LoadedPolicy) -> TaskConfig:
 
 def run_batches(layout: Layout, condition: str, policy: LoadedPolicy, jobs: dict[str, list[np.ndarray]],
                  seed: int, paths: dict[str, list[list]] | None = None,
-                 seeds: dict[str, list] | None = None) -> dict[str, list[list[Episode]]]:
+                 seeds: dict[str, list] | None = None, on_chars=None) -> dict[str, list[list[Episode]]]:
     """Type every job of both hands; returns, per hand and job, one Episode per character.
 
     `seeds[hand][j]` seeds job j's generator. With `paths`, also appends each job's fingertip position
-    (keyboard frame, x y z) every control step.
+    (keyboard frame, x y z) every control step. `on_chars(n)`: n more characters typed (progress).
     """
     meta = policy.metadata
     task = policy_task(policy)
@@ -125,11 +125,14 @@ def run_batches(layout: Layout, condition: str, policy: LoadedPolicy, jobs: dict
                 ep = Episode(hit.key if hit else -1, tuple(hit.xy) if hit else (math.nan, math.nan),
                              info["episode_s"])
                 results[hand][info["phrase_serial"]][info["char_pos"]] = ep
+                if on_chars:
+                    on_chars(1)
     return results
 
 
-def simulate_chunk(args) -> tuple[list[dict], list[dict]]:
-    """Simulate one chunk of (phrase_id, repeat, phrase) items; returns touch rows and phrase rows."""
+def simulate_chunk(args, on_chars=pool.report) -> tuple[list[dict], list[dict]]:
+    """Simulate one chunk of (phrase_id, repeat, phrase) items; returns touch rows and phrase rows.
+    `on_chars(n)`: progress, in characters typed (by default to the pool's parent)."""
     layout, policy_dir, cfg, items, chunk_seed = args
     torch.set_num_threads(1)
     policy = load_policy(policy_dir, cfg.condition)
@@ -149,7 +152,7 @@ def simulate_chunk(args) -> tuple[list[dict], list[dict]]:
                 jobs[hand].append(np.array([index[labels[j]] for j in pos]))
                 seeds[hand].append((cfg.seed, phrase_id, repeat, 0 if hand == RIGHT else 1))
         plans.append((phrase_id, repeat, phrase, labels, hands, job_of))
-    episodes = run_batches(layout, cfg.condition, policy, jobs, chunk_seed, seeds=seeds)
+    episodes = run_batches(layout, cfg.condition, policy, jobs, chunk_seed, seeds=seeds, on_chars=on_chars)
     touch_rows, phrase_rows = [], []
     for phrase_id, repeat, phrase, labels, hands, job_of in plans:
         per_char: list[Episode] = [None] * len(labels)  # type: ignore[list-item]
@@ -199,25 +202,16 @@ def phrase_row(dataset, participant, condition, phrase_id, repeat, stimulus, tou
 
 
 def simulate(layout: Layout, phrases: list[str], policy_dir, cfg: SimConfig, progress=None):
-    """Simulate every phrase `cfg.repeats` times; returns (touches, phrases) DataFrames."""
+    """Simulate every phrase `cfg.repeats` times; returns (touches, phrases) DataFrames. `progress(n)`:
+    n more characters typed (`n_characters` is the total), also while a chunk runs."""
     items = [(pid, r, p) for r in range(cfg.repeats) for pid, p in enumerate(phrases)]
     chunks = [items[i:i + CHUNK] for i in range(0, len(items), CHUNK)]
     tasks = [(layout, str(policy_dir), cfg, chunk, cfg.seed * 100_003 + c) for c, chunk in enumerate(chunks)]
     workers = cfg.workers or min(len(tasks), os.cpu_count() or 1)
-    outputs = []
     if workers <= 1:
-        for t in tasks:
-            outputs.append(simulate_chunk(t))
-            if progress:
-                progress(len(t[3]))
+        outputs = [simulate_chunk(t, on_chars=progress) for t in tasks]
     else:
-        import multiprocessing as mp
-
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-            for out, t in zip(pool.map(simulate_chunk, tasks), tasks):
-                outputs.append(out)
-                if progress:
-                    progress(len(t[3]))
+        outputs = pool.run_in_pool(simulate_chunk, tasks, workers, progress)
     touches = [row for o in outputs for row in o[0]]
     rows = [row for o in outputs for row in o[1]]
     tdf = pd.DataFrame(touches, columns=["dataset", "participant", "condition", "phrase_id", "repeat", "stimulus",
@@ -234,6 +228,11 @@ def check_kde_word(layout: Layout, word: str) -> None:
     bad = sorted({c for c in word if c not in layout.chars})
     if bad or not word:
         raise VkbdError(f"--kde-word {word!r}: the layout cannot type {', '.join(map(repr, bad)) or 'an empty word'}")
+
+
+def n_characters(phrases: list[str], repeats: int) -> int:
+    """What `simulate`'s progress counts up to."""
+    return sum(map(len, phrases)) * repeats
 
 
 def word_trajectories(layout: Layout, condition: str, policy_dir, word: str, repeats: int, seed: int = 0,
