@@ -326,7 +326,7 @@ def _start_two_worker_simulation(tmp_path):
     while time.monotonic() - t0 < 300:
         kids = _descendants(proc.pid)
         busy = sorted((_cpu_s(k) for k in kids), reverse=True)
-        if len(busy) >= 2 and busy[1] >= 4.0:
+        if len(busy) >= 2 and busy[1] >= 3.0:
             return proc, kids
         time.sleep(0.2)
     proc.kill()

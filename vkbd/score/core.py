@@ -60,6 +60,7 @@ class InputInfo:
     n_unusable_phrases: int
     mapped: dict[str, str]
     made_from: dict = field(default_factory=dict)  # a vkbd trace file's provenance columns
+    n_invalid_phrases: int = 0  # left out by the readers' rules (vkbd.score.validate)
 
 
 @dataclass
@@ -81,7 +82,7 @@ def _info(ds: Dataset) -> InputInfo:
     return InputInfo(role=ds.role, path=str(ds.path), sha256=ds.sha256, n_rows=ds.n_rows, form=ds.form,
                      n_phrases=len(ds.phrases), n_participants=int(ds.phrases["participant"].nunique()),
                      skipped_participants=ds.skipped_participants, n_unusable_phrases=ds.n_unusable_phrases,
-                     mapped=ds.mapped, made_from=dict(ds.provenance or {}))
+                     mapped=ds.mapped, made_from=dict(ds.provenance or {}), n_invalid_phrases=ds.n_invalid_phrases)
 
 
 def _single_condition(ds: Dataset) -> str:
