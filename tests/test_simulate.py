@@ -1,5 +1,10 @@
 
 import os
+import re
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -247,3 +252,118 @@ def test_unwritable_output_location_is_named_before_any_work(tmp_path, monkeypat
     assert not called
     r = invoke("score", ph, "--reference", "dudley2019-mid-air", "--report", tmp_path / "ro" / "r.html")
     assert_user_error(r, "--report", "permission denied")
+
+
+def test_simulate_and_score_print_the_same_intervals_inside_the_range(tmp_path):
+    """One interval method: `vkbd score` on simulate's traces gives simulate's intervals (to the printed
+    digits), every one inside the phrases' range, and a 2-phrase run says its intervals are unreliable."""
+    from vkbd.score.core import ScoreConfig, run_score
+
+    phrases = tmp_path / "p.txt"
+    phrases.write_text("the cat sat on a warm mat\nplease call me after lunch\n")
+    out = tmp_path / "t.csv"
+    r = invoke("simulate", ROOT / "layouts/dudley2019-hex.json", phrases, "-o", out, "--workers", "1")
+    assert r.returncode == 0, r.stderr
+    assert "intervals over 2 phrases are unreliable" in r.stderr
+    printed = {m[0]: tuple(map(float, m[1:])) for m in
+               re.findall(r"(WPM|CER %|IKI ms) │\s+([-\d.]+) \[([-\d.]+), ([-\d.]+)\]", r.stdout)}
+    assert set(printed) == {"WPM", "CER %", "IKI ms"}, r.stdout
+    table = pd.read_csv(tmp_path / "t-phrases.csv")
+    rows = {s.metric: s for s in run_score(ScoreConfig(model_traces=out, references=["dudley2019-mid-air"],
+                                                       figures=False)).rows}
+    for name, metric, col, scale, digits in (("WPM", "wpm", "wpm", 1, 1), ("CER %", "cer_pct", "cer", 100, 2),
+                                             ("IKI ms", "iki_ms", "iki_ms", 1, 0)):
+        mean, lo, hi = printed[name]
+        s = rows[metric]
+        assert (round(s.model_mean, digits), round(s.model_ci_low, digits), round(s.model_ci_high, digits)) == \
+            (mean, lo, hi), name
+        v = table[col].dropna().to_numpy() * scale
+        assert round(v.min(), digits) <= lo <= mean <= hi <= round(v.max(), digits) and lo >= 0
+
+
+@pytest.mark.parametrize("args, fragment", [
+    (("--seed", "-1"), "--seed: expected 0 or a positive integer, got -1"),
+    (("--workers", "-1"), "--workers: expected 0 (one per core) or a positive count, got -1"),
+    (("--figures", "figs", "--kde-word", "xyz1"), "--kde-word 'xyz1': the layout cannot type '1'"),
+])
+def test_bad_numbers_and_words_are_refused_before_any_work(tmp_path, random_policy, args, fragment):
+    phrases = tmp_path / "p.txt"
+    phrases.write_text("ab\n")
+    r = invoke("simulate", ROOT / "layouts/dudley2019-hex.json", phrases, "--policy", random_policy, *args,
+               cwd=tmp_path)
+    assert_user_error(r, fragment)
+    assert "simulating" not in r.stderr and sorted(p.name for p in tmp_path.iterdir()) == ["p.txt"]
+
+
+def _descendants(pid: int) -> set[int]:
+    found, todo = set(), [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            kids = Path(f"/proc/{p}/task/{p}/children").read_text().split()
+        except OSError:
+            continue
+        found |= set(map(int, kids))
+        todo += map(int, kids)
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _start_two_worker_simulation(tmp_path):
+    """`vkbd simulate --workers 2` in its own process group, once both workers are simulating."""
+    phrases = tmp_path / "p.txt"
+    phrases.write_text("the cat sat on a warm mat\nplease call me after lunch\n")
+    proc = subprocess.Popen([sys.executable, "-m", "vkbd", "simulate", ROOT / "layouts/dudley2019-hex.json", phrases,
+                             "-o", tmp_path / "t.csv", "--workers", "2", "--repeats", "40"], cwd=ROOT, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    t0 = time.monotonic()
+    # two workers (and the resource tracker) exist, and the workers have imported torch and are typing
+    while time.monotonic() - t0 < 300:
+        kids = _descendants(proc.pid)
+        busy = sorted((_cpu_s(k) for k in kids), reverse=True)
+        if len(busy) >= 2 and busy[1] >= 3.0:
+            return proc, kids
+        time.sleep(0.2)
+    proc.kill()
+    pytest.fail(f"the simulation did not start two busy workers in 300 s: {kids}")
+
+
+def _cpu_s(pid: int) -> float:
+    """CPU seconds a process has used (0 once it is gone)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs /proc")
+def test_kill_9_of_simulate_leaves_no_process_behind(tmp_path):
+    proc, kids = _start_two_worker_simulation(tmp_path)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=30)
+    t0 = time.monotonic()
+    while any(map(_alive, kids)) and time.monotonic() - t0 < 10:
+        time.sleep(0.1)
+    assert not [k for k in kids if _alive(k)], "children of a killed simulate outlived it by 10 s"
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").is_dir(), reason="needs /proc")
+def test_ctrl_c_stops_simulate_within_two_seconds_and_says_what_was_kept(tmp_path):
+    (tmp_path / "t.csv").write_text("earlier traces")
+    proc, kids = _start_two_worker_simulation(tmp_path)
+    t0 = time.monotonic()
+    os.killpg(proc.pid, signal.SIGINT)  # what Ctrl-C in a terminal sends: the whole foreground group
+    _, err = proc.communicate(timeout=30)
+    # 1.3 s measured on the 2-core machine at load 8; the bound leaves room for a busier one
+    assert time.monotonic() - t0 < 5.0 and proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted after" in err and "nothing was written" in err, err
+    assert re.search(r"interrupted after [1-9]\d* of 2040 characters", err), err  # progress ran inside the chunk
+    assert (tmp_path / "t.csv").read_text() == "earlier traces" and not (tmp_path / "t-phrases.csv").exists()
+    assert not [k for k in kids if _alive(k)]

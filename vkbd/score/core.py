@@ -60,6 +60,7 @@ class InputInfo:
     n_unusable_phrases: int
     mapped: dict[str, str]
     made_from: dict = field(default_factory=dict)  # a vkbd trace file's provenance columns
+    n_invalid_phrases: int = 0  # left out by the readers' rules (vkbd.score.validate)
 
 
 @dataclass
@@ -81,7 +82,7 @@ def _info(ds: Dataset) -> InputInfo:
     return InputInfo(role=ds.role, path=str(ds.path), sha256=ds.sha256, n_rows=ds.n_rows, form=ds.form,
                      n_phrases=len(ds.phrases), n_participants=int(ds.phrases["participant"].nunique()),
                      skipped_participants=ds.skipped_participants, n_unusable_phrases=ds.n_unusable_phrases,
-                     mapped=ds.mapped, made_from=dict(ds.provenance or {}))
+                     mapped=ds.mapped, made_from=dict(ds.provenance or {}), n_invalid_phrases=ds.n_invalid_phrases)
 
 
 def _single_condition(ds: Dataset) -> str:
@@ -116,11 +117,16 @@ def run_score(cfg: ScoreConfig, layout=None) -> ScoreResult:
     bcfg = BootstrapConfig(n_resamples=cfg.bootstrap, seed=cfg.seed)
 
     model = read_dataset(cfg.model_traces, "model")
-    users = (read_dataset(cfg.users, "users", mapping, form=cfg.users_format, condition=cfg.users_condition)
-             if cfg.users is not None else None)
     from vkbd.provenance import resolve_layout
 
     layout_path = resolve_layout(model.provenance, cfg.layout, model.path)
+    if layout is None:
+        layout = _load_layout(layout_path)
+    from vkbd.score.validate import validate
+
+    validate(model, layout)  # the layout's rule: the time and duration rules ran while reading
+    users = (read_dataset(cfg.users, "users", mapping, form=cfg.users_format, condition=cfg.users_condition,
+                          layout=layout) if cfg.users is not None else None)
     warnings = list(model.warnings) + (list(users.warnings) if users else [])
 
     pairs: list[tuple[str, object]] = []  # (condition, users-or-reference)
@@ -198,10 +204,14 @@ def run_score(cfg: ScoreConfig, layout=None) -> ScoreResult:
     for r in rows:
         if r.note and not r.users_std_derived:
             warnings.append(f"{r.condition or '(no condition)'} {r.label}: {r.note}")
+    from vkbd.intervals import unreliable_note
+
+    for cond in dict.fromkeys(r.condition for r in rows):
+        note = unreliable_note(max(r.n_model_phrases for r in rows if r.condition == cond))
+        if note:
+            warnings.append(f"{cond or NO_CONDITION}: model {note}")
 
     figures = {}
-    if layout is None:
-        layout = _load_layout(layout_path)
     if cfg.figures:
         from vkbd.score.figures import build_figures
 

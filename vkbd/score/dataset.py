@@ -25,6 +25,8 @@ class Dataset:
     warnings: list[str] = field(default_factory=list)
     skipped_participants: list[str] = field(default_factory=list)
     n_unusable_phrases: int = 0
+    n_invalid_phrases: int = 0  # left out by vkbd.score.validate's rules
+    participants_read: list[str] = field(default_factory=list)  # before any phrase was left out
     provenance: dict | None = None  # what a vkbd trace file records (vkbd.provenance); None for user data
 
     def conditions(self) -> list[str]:

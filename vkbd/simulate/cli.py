@@ -10,7 +10,7 @@ import typer
 
 from vkbd.errors import VkbdError
 from vkbd.simulate.options import (Condition, Hands, Lowercase, PolicyDir, Repeats, Seed, SkipUnsupported,
-                                   check_hands_repeats)
+                                   check_counts)
 
 
 def _outputs(output: Path | None, phrases: Path, builtin: bool) -> tuple[Path, Path]:
@@ -56,14 +56,14 @@ def simulate_command(
     from vkbd.model.reach import check_reach
     from vkbd.paths import default_layout_path, shipped_policy_dir
     from vkbd.policy.io import load_policy
-    from vkbd.simulate.engine import SimConfig, simulate
+    from vkbd.simulate.engine import SimConfig, n_characters, simulate
     from vkbd.simulate.phrases import BUILTIN_PHRASES, read_phrases
     from vkbd import provenance
     from vkbd.files import check_output
     from vkbd.simulate.summary import add_timeouts, stall_warning, summary_table
 
     check_condition(condition)
-    check_hands_repeats(hands, repeats)
+    check_counts(hands, repeats, seed, workers)
     if video is not None and video.suffix != ".mp4":
         raise VkbdError(f"--video {video}: expected an .mp4 file name")
     layout_path = layout or default_layout_path()
@@ -75,7 +75,10 @@ def simulate_command(
     check_output(traces_path, "-o", inputs)
     check_output(phrases_out, "-o (its per-phrase table)", inputs)
     if figures is not None:
+        from vkbd.simulate.engine import check_kde_word
+
         check_output(figures, "--figures", inputs, directory=True)
+        check_kde_word(lay, kde_word)
     if video is not None:
         check_output(video, "--video", inputs)
     texts, _, warnings = read_phrases(phrases_path, lay, lowercase=lowercase, skip_unsupported=skip_unsupported)
@@ -86,16 +89,34 @@ def simulate_command(
     pol = load_policy(policy_dir, condition)  # fail fast, before any work
     cfg = SimConfig(condition=condition, hands=hands, repeats=repeats, seed=seed, workers=workers)
     t0 = time.monotonic()
-    with Progress(TextColumn("simulating"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                  console=console) as progress:
-        task = progress.add_task("phrases", total=len(texts) * repeats)
-        touches, table = simulate(lay, texts, pol, cfg, progress=lambda n: progress.advance(task, n))
+    total = n_characters(texts, repeats)
+    done = [0]
+    try:
+        with Progress(TextColumn("simulating"), BarColumn(), MofNCompleteColumn(), TextColumn("characters"),
+                      TimeElapsedColumn(), console=console) as progress:
+            task = progress.add_task("characters", total=total)
+
+            def advance(n: int) -> None:
+                done[0] += n
+                progress.advance(task, n)
+
+            touches, table = simulate(lay, texts, pol, cfg, progress=advance)
+    except KeyboardInterrupt:
+        kept = [str(p) for p in (traces_path, phrases_out) if p.exists()]
+        console.print(f"interrupted after {done[0]} of {total} characters ({time.monotonic() - t0:.1f} s): nothing "
+                      f"was written" + (f"; {' and '.join(kept)} as they were" if kept else ""), highlight=False)
+        raise typer.Exit(130)
     wall = time.monotonic() - t0
     prov = provenance.for_simulation(layout_path, lay.name, pol, seed)
     table = add_timeouts(table)
     write_table(provenance.stamp(touches, prov), traces_path)
     write_table(provenance.stamp(table, prov), phrases_out)
     Console().print(summary_table(table, touches, f"{lay.name}, {condition}, {hands} hand(s), policy {pol.name}"))
+    from vkbd.intervals import unreliable_note
+
+    note = unreliable_note(len(table))
+    if note:
+        console.print(f"[yellow]note:[/] {note}", highlight=False)
     warning = stall_warning(table, phrases_out)
     if warning:
         console.print(f"[yellow]warning:[/] {warning}", highlight=False)

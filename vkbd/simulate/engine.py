@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +28,7 @@ from vkbd.env.noise import MotorNoise
 from vkbd.env.stimuli import JobQueue
 from vkbd.layout.schema import SPACE, Layout, mirror_keyboard_xy, mirror_layout
 from vkbd.policy.io import LoadedPolicy, load_policy
+from vkbd.simulate import pool
 from vkbd.simulate.hands import LEFT, RIGHT, plan_jobs
 
 BETA = 141.28 / 170.0  # hand-alternating / same-hand IKI ratio for non-touch-typists (Feit et al. 2016)
@@ -73,13 +73,15 @@ def job_seed(seed: int, phrase_id: int, repeat: int, hand: str) -> tuple[int, in
 
 
 def run_batches(layout: Layout, policy: LoadedPolicy, jobs: dict[str, list[np.ndarray]], seeds: dict[str, list],
-                paths: dict[str, list[list]] | None = None, count_misses: bool = False) -> dict[str, list[list[Episode]]]:
+                paths: dict[str, list[list]] | None = None, count_misses: bool = False,
+                on_chars=None) -> dict[str, list[list[Episode]]]:
     """Type every job of both hands, in the policy's condition; returns, per hand and job, one Episode per
     character.
 
     `seeds[hand][j]` seeds job j's generator (`job_seed`). With `paths`, also appends each job's fingertip
     position (keyboard frame, x y z) every control step. `count_misses`: a press outside every key ends
-    the character as an error (key -1), as a pointing experiment scores it.
+    the character as an error (key -1), as a pointing experiment scores it. `on_chars(n)`: n more
+    characters typed (progress).
     """
     meta = policy.metadata
     task = policy_task(policy).model_copy(update={"count_misses": count_misses})
@@ -133,11 +135,14 @@ def run_batches(layout: Layout, policy: LoadedPolicy, jobs: dict[str, list[np.nd
                 ep = Episode(hit.key if hit else -1, tuple(hit.xy) if hit else (math.nan, math.nan),
                              info["episode_s"])
                 results[hand][info["phrase_serial"]][info["char_pos"]] = ep
+                if on_chars:
+                    on_chars(1)
     return results
 
 
-def simulate_chunk(args) -> tuple[list[dict], list[dict]]:
-    """Simulate one chunk of (phrase_id, repeat, phrase) items; returns touch rows and phrase rows."""
+def simulate_chunk(args, on_chars=pool.report) -> tuple[list[dict], list[dict]]:
+    """Simulate one chunk of (phrase_id, repeat, phrase) items; returns touch rows and phrase rows.
+    `on_chars(n)`: progress, in characters typed (by default to the pool's parent)."""
     layout, policy_dir, cfg, items = args
     torch.set_num_threads(1)
     policy = load_policy(policy_dir)  # `simulate` checked its condition
@@ -153,7 +158,7 @@ def simulate_chunk(args) -> tuple[list[dict], list[dict]]:
             jobs[hand].append(job.keys)
             seeds[hand].append(job_seed(cfg.seed, phrase_id, repeat, hand))
         plans.append((phrase_id, repeat, phrase, plan, job_of))
-    episodes = run_batches(layout, policy, jobs, seeds)
+    episodes = run_batches(layout, policy, jobs, seeds, on_chars=on_chars)
     touch_rows, phrase_rows = [], []
     for phrase_id, repeat, phrase, plan, job_of in plans:
         per_char: list[Episode] = [None] * len(plan.labels)  # type: ignore[list-item]
@@ -205,26 +210,17 @@ def phrase_row(dataset, participant, condition, phrase_id, repeat, stimulus, tou
 def simulate(layout: Layout, phrases: list[str], policy: LoadedPolicy | str | os.PathLike, cfg: SimConfig,
              progress=None):
     """Simulate every phrase `cfg.repeats` times; returns (touches, phrases) DataFrames. A policy directory
-    is loaded and checked against `cfg.condition` here (a loaded policy was checked by whoever loaded it)."""
+    is loaded and checked against `cfg.condition` here (a loaded policy was checked by whoever loaded it).
+    `progress(n)`: n more characters typed (`n_characters` is the total), also while a chunk runs."""
     if not isinstance(policy, LoadedPolicy):
         policy = load_policy(policy, cfg.condition)
     items = [(pid, r, p) for r in range(cfg.repeats) for pid, p in enumerate(phrases)]
     tasks = [(layout, str(policy.directory), cfg, items[i:i + CHUNK]) for i in range(0, len(items), CHUNK)]
     workers = cfg.workers or min(len(tasks), os.cpu_count() or 1)
-    outputs = []
     if workers <= 1:
-        for t in tasks:
-            outputs.append(simulate_chunk(t))
-            if progress:
-                progress(len(t[3]))
+        outputs = [simulate_chunk(t, on_chars=progress) for t in tasks]
     else:
-        import multiprocessing as mp
-
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-            for out, t in zip(pool.map(simulate_chunk, tasks), tasks):
-                outputs.append(out)
-                if progress:
-                    progress(len(t[3]))
+        outputs = pool.run_in_pool(simulate_chunk, tasks, workers, progress)
     touches = [row for o in outputs for row in o[0]]
     rows = [row for o in outputs for row in o[1]]
     tdf = pd.DataFrame(touches, columns=["dataset", "participant", "condition", "phrase_id", "repeat", "stimulus",
@@ -234,14 +230,24 @@ def simulate(layout: Layout, phrases: list[str], policy: LoadedPolicy | str | os
     return tdf, pdf
 
 
-def word_trajectories(layout: Layout, policy: LoadedPolicy, word: str, repeats: int, seed: int = 0,
-                      hands: int = 2) -> np.ndarray:
-    """Fingertip positions (keyboard frame, x y; left hand reflected back) while typing `word` `repeats` times."""
+def check_kde_word(layout: Layout, word: str) -> None:
+    """The trajectory-density figure's word must be typable on the layout (checked before any work)."""
     from vkbd.errors import VkbdError
 
     bad = sorted({c for c in word if c not in layout.chars})
     if bad or not word:
         raise VkbdError(f"--kde-word {word!r}: the layout cannot type {', '.join(map(repr, bad)) or 'an empty word'}")
+
+
+def n_characters(phrases: list[str], repeats: int) -> int:
+    """What `simulate`'s progress counts up to."""
+    return sum(map(len, phrases)) * repeats
+
+
+def word_trajectories(layout: Layout, policy: LoadedPolicy, word: str, repeats: int, seed: int = 0,
+                      hands: int = 2) -> np.ndarray:
+    """Fingertip positions (keyboard frame, x y; left hand reflected back) while typing `word` `repeats` times."""
+    check_kde_word(layout, word)
     plan = plan_jobs(layout, word, hands)
     jobs: dict[str, list[np.ndarray]] = {RIGHT: [], LEFT: []}
     seeds: dict[str, list] = {RIGHT: [], LEFT: []}

@@ -24,9 +24,13 @@ Scheduler = Annotated[Optional[str], typer.Option(
 Workers = Annotated[int, typer.Option("--workers", help="LocalCluster worker processes (0: one per core)")]
 
 
-def check_hands_repeats(hands: int, repeats: int) -> None:
-    """The two counts both commands take, checked before any work starts."""
+def check_counts(hands: int, repeats: int, seed: int = 0, workers: int = 0) -> None:
+    """The numbers both commands take, checked before any work starts."""
     if hands not in (1, 2):
         raise VkbdError(f"--hands: expected 1 or 2, got {hands}")
     if repeats < 1:
         raise VkbdError(f"--repeats: expected at least 1, got {repeats}")
+    if seed < 0:
+        raise VkbdError(f"--seed: expected 0 or a positive integer, got {seed}")
+    if workers < 0:
+        raise VkbdError(f"--workers: expected 0 (one per core) or a positive count, got {workers}")

@@ -44,6 +44,9 @@ def sweep_command(
     from vkbd.sweep.report import write_report
     from vkbd.sweep.runner import SweepConfig, open_output, plan_sweep, run_tasks
 
+    from vkbd.simulate.options import check_counts
+
+    check_counts(hands, repeats, seed, workers)
     specs = parse_params(param)
     if scheduler is not None and workers:
         raise VkbdError("--workers: not used with --scheduler (the cluster has its own workers)")
@@ -128,3 +131,9 @@ def _print_summary(plan, report) -> None:
         cells.append(escape(short if st in ("ok", "unreachable") else f"{st}: {g.iloc[0].note}"[:60]))
         table.add_row(*cells)
     Console().print(table)
+    from vkbd.intervals import unreliable_note
+
+    counted = s[s.status.isin(["ok", "partial"])]
+    note = unreliable_note(int(counted["n"].min())) if len(counted) else None
+    if note:
+        Console(stderr=True, soft_wrap=True).print(f"[yellow]note:[/] {note}", highlight=False)
