@@ -354,3 +354,67 @@ def test_semicolon_separated_traces_with_decimal_commas(good_df, tmp_path):
     (tmp_path / "c.csv").write_text("\n".join(text) + "\n")
     with pytest.raises(VkbdError, match="decimal comma"):
         load_phrases(tmp_path / "c.csv")
+
+
+# --- re-segmentation, apostrophes, do no harm (defaults) ---------------------------------------------
+
+def _below(keymap, mm: float = 7.0) -> tuple[float, float]:
+    return (0.0, -mm)
+
+
+def test_space_typed_on_n_between_two_words_is_split(decoder, keymap):
+    text = "thank you very much"
+    typed = text.replace("you very", "younvery")  # the space lands on the lower half of 'n'
+    ph = decoder.prepare(("t", "p", "c", 0, 0), text, touches_for(keymap, typed, {typed.index("nvery"): _below(keymap)}))
+    assert ph.typed == "thank younvery much"
+    assert decoder.decode_prepared(ph, DecoderParams()) == text
+
+
+def test_glued_word_pair_is_split(decoder, keymap):
+    text = "i am getting home early"
+    typed = "ibam getting home early"  # the space after "i" lands on 'b'
+    ph = decoder.prepare(("t", "p", "c", 0, 0), text, touches_for(keymap, typed, {1: _below(keymap)}))
+    assert decoder.decode_prepared(ph, DecoderParams()) == text
+
+
+def test_space_bar_touch_meant_as_a_letter_is_merged(decoder, keymap):
+    text = "the garden looks lovely"
+    typed = "the garde  looks lovely"  # the 'n' landed on the space bar
+    ph = decoder.prepare(("t", "p", "c", 0, 0), text, touches_for(keymap, typed, {9: (0.0, 10.0)}))
+    assert ph.typed == typed
+    assert decoder.decode_prepared(ph, DecoderParams()) == text
+
+
+def test_contractions_and_possessives_decode(decoder):
+    for phrase in ["i can't find my keys", "we don't need milk", "it's raining again", "i'm on my way",
+                   "my sister's car broke down", "we'll be there soon"]:
+        assert decode_text(decoder, phrase) == phrase
+
+
+def test_possessive_of_any_word_or_name(decoder):
+    assert decode_text(decoder, "janet's dog barks") == "janet's dog barks"
+    assert decode_text(decoder, "the teapot's lid") == "the teapot's lid"
+
+
+def test_name_typed_on_its_keys_survives(decoder):
+    assert "hartsoe" not in decoder.word_set
+    assert decode_text(decoder, "meet mr hartsoe at noon") == "meet mr hartsoe at noon"
+
+
+def test_perfectly_typed_phrases_are_unchanged(decoder):
+    for phrase in ["thanks for the lovely dinner", "thus the toy was lost", "please call me back",
+                   "the quick brown fox jumps over the lazy dog"]:
+        assert decode_text(decoder, phrase) == phrase
+
+
+def test_omitted_letter_with_the_default_parameters(decoder):
+    assert decode_text(decoder, "the weathr is lovely today") == "the weather is lovely today"
+
+
+def test_space_likelihood_is_highest_on_the_space_bar(keymap):
+    c = keymap.centers_m[keymap.index["space"]] * 1000.0
+    n = keymap.centers_m[keymap.index["n"]] * 1000.0
+    q = keymap.centers_m[keymap.index["q"]] * 1000.0
+    S = keymap.space_loglik(np.array([c, n, q]), 12.5, 12.5)
+    assert S[0] > S[1] > S[2]
+    assert S[0] == pytest.approx(-np.log(127.0 * 18.0))

@@ -78,15 +78,44 @@ def test_build_errors(tmp_path):
         load_lms(tmp_path)
 
 
-def test_default_models_build_into_cache(tmp_path, monkeypatch):
+def _refuse_network(monkeypatch) -> None:
+    import socket
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("tried to use the network")
+
+    monkeypatch.setattr(socket.socket, "connect", refuse)
+    monkeypatch.setattr(socket, "create_connection", refuse)
+    monkeypatch.setattr(socket, "getaddrinfo", refuse)
+
+
+def test_default_models_build_into_cache_without_network(tmp_path, monkeypatch):
+    """Everything the default models are built from is installed package data: no socket is opened."""
+    _refuse_network(monkeypatch)
     monkeypatch.setenv("VKBD_CACHE_DIR", str(tmp_path))
     d = default_lm_dir()
     assert d.parent.parent == tmp_path and (d / "meta.json").is_file()
     lms = load_lms()
-    assert "MIT" in lms.meta.licence and "symspellpy" in lms.meta.sources[0]
+    assert "Apache-2.0" in lms.meta.licence and "wordfreq" in lms.meta.sources[0]
+    assert "MIT" in lms.meta.licence and "symspellpy" in lms.meta.sources[1]
     assert len(lms.word.vocab) > 50_000
+    vocab = set(lms.word.vocab)
+    assert {"don't", "i'm", "it's", "favorite", "favourite", "color", "colour"} <= vocab
+    assert not {"didn", "ll", "ve", "s", "t"} & vocab  # pieces of contractions are not words
+    assert 0 < lms.meta.oov_rate < 0.05
     assert lms.word.logprob(["united"], "states") > lms.word.logprob(["united"], "the")
     assert _total(lms.char, ["<s>", "t", "h"]) == pytest.approx(1.0, abs=1e-4)
+
+
+def test_perplexity_counts_sentence_ends_and_unknown_words(tmp_path):
+    corpus = tmp_path / "c.txt"
+    corpus.write_text("the cat sat. the cat ran. a dog sat.\n")
+    build_from_corpus([corpus], tmp_path / "lm", word_order=2)
+    lm = load_lms(tmp_path / "lm").word
+    ppl, n, oov = lm.perplexity([["the", "cat", "sat"], ["a", "zebra"]])
+    assert n == 7 and oov == 1
+    expected = -(lm.sentence_logprob(["the", "cat", "sat"]) + lm.sentence_logprob(["a", "zebra"])) / 7
+    assert ppl == pytest.approx(math.exp(expected))
 
 
 @pytest.mark.slow

@@ -14,6 +14,7 @@ mixture whose weight λ means the same whatever the units of the touch density.)
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,6 +41,10 @@ DOMAINS: dict[str, tuple[int, int] | tuple[float, float]] = {
     "var_x_mm2": (6.25, 25.0),
     "var_y_mm2": (6.25, 25.0),
     "lam": (0.1, 0.9),
+    # Beyond the paper: re-segmentation and the out-of-lexicon word (our domains).
+    "split_penalty": (-20, 0),
+    "merge_penalty": (-20, 0),
+    "oov_logprob": (-20.0, -2.0),
 }
 
 
@@ -49,7 +54,8 @@ def _within_domain(name: str, default: float, description: str):
 
 
 class DecoderParams(BaseModel):
-    """The five tuned parameters. Variances are of the touch Gaussian, in mm²."""
+    """The tuned parameters: the paper's five, then re-segmentation penalties and the out-of-lexicon
+    probability. Variances are of the touch Gaussian, in mm²."""
 
     model_config = ConfigDict(extra="forbid")
     ins_penalty: int = _within_domain("ins_penalty", -8, "κ for a touch being an insertion (ln weight)")
@@ -57,6 +63,9 @@ class DecoderParams(BaseModel):
     var_x_mm2: float = _within_domain("var_x_mm2", 12.5, "touch-model variance along x, mm²")
     var_y_mm2: float = _within_domain("var_y_mm2", 12.5, "touch-model variance along y, mm²")
     lam: float = _within_domain("lam", 0.5, "λ: weight of touch+char model vs word LM")
+    split_penalty: int = _within_domain("split_penalty", -6, "ln weight for a touch off the space bar meant as a space")
+    merge_penalty: int = _within_domain("merge_penalty", -10, "ln weight for a space-bar touch meant as nothing")
+    oov_logprob: float = _within_domain("oov_logprob", -8.0, "ln P(the word is outside the lexicon)")
 
     @classmethod
     def parse(cls, data: dict, source: str = "parameters") -> "DecoderParams":
@@ -95,12 +104,18 @@ class DecoderParams(BaseModel):
 
 @dataclass(frozen=True)
 class SearchConfig:
-    """Search settings (not tuned): beam width in nats, token cap, n-best size, literal candidate."""
+    """Search settings (not tuned): beam width in nats, token cap, n-best size, literal candidate;
+    which touches may be a space (`split_gate` nats of their best letter key, at most `max_splits` per
+    word), which may end in a possessive 's (`possessive_gate`), and phrase hypotheses kept."""
 
     beam: float = 12.0
     max_tokens: int = 128
     nbest: int = 16
     literal_candidate: bool = True
+    split_gate: float = 14.0
+    max_splits: int = 2
+    possessive_gate: float = 6.0
+    hypotheses: int = 8
 
 
 @dataclass
@@ -109,7 +124,8 @@ class Word:
 
     xy_mm: np.ndarray
     literal: str          # nearest letter key per touch
-    delimiter: str        # the delimiter character after the word ('' at phrase end)
+    delimiter: str        # the delimiter characters after the word ('' at phrase end)
+    delimiter_xy_mm: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))  # their touches
 
 
 @dataclass
@@ -248,6 +264,29 @@ def search_word_reference(lex: Lexicon, E: np.ndarray, params: DecoderParams, cf
     return (np.array([lex.word_of[n] for _, n in best], np.int32), np.array([s for s, _ in best]))
 
 
+POSSESSIVE = "'s"
+# ln P(a word is followed by the possessive 's): 1 %, the share of "X's" among X and X's in
+# wordfreq's English list for words whose possessive it lists (docs/decoder.md).
+POSSESSIVE_LOGPROB = math.log(0.01)
+
+
+@dataclass
+class _Hyp:
+    """A partial phrase: its score, text pieces and the words the word LM sees as context."""
+
+    score: float
+    parts: tuple[str, ...]
+    history: tuple[str, ...]
+
+
+@dataclass
+class _Segment:
+    """Touches decoded as one word: their touch log-likelihoods and nearest-key string."""
+
+    E: np.ndarray
+    literal: str
+
+
 class Decoder:
     """Decoder bound to a key map, language models and lexicon: `prepare` a phrase once, then
     `decode_prepared` it with any parameters."""
@@ -260,8 +299,10 @@ class Decoder:
         self.words = lexicon.words.tolist()
         self.word_set = set(self.words)
         self._scratch = _Scratch(lexicon.n_nodes)
-        self._wlm_cache: dict[tuple, float] = {}
+        self._wlm_cache: dict[tuple, float | None] = {}
         self._clm_cache: dict[str, float] = {}
+        li = keymap.letter_index
+        self._poss_keys = (li["'"], li["s"]) if "'" in li and "s" in li else None
 
     # --- preparation (parameter independent) --------------------------------------------------------
     def prepare(self, group: tuple, stimulus: str, xy_m: np.ndarray) -> PreparedPhrase:
@@ -274,23 +315,31 @@ class Decoder:
             if lab is None or lab in DELIMITER_LABELS:
                 delim = "" if lab is None else self.keymap.char_of(lab)
                 if i > start:
-                    ph.words.append(Word(xy_mm[start:i], "".join(labels[start:i]), delim))
+                    ph.words.append(Word(xy_mm[start:i], "".join(labels[start:i]), delim, xy_mm[i:i + 1]))
                 elif ph.words:
-                    ph.words[-1].delimiter += delim
+                    last = ph.words[-1]
+                    last.delimiter += delim
+                    last.delimiter_xy_mm = np.concatenate([last.delimiter_xy_mm, xy_mm[i:i + 1]])
                 else:
                     ph.leading += delim
                 start = i + 1
         return ph
 
-    # --- scoring ---------------------------------------------------------------------------------
-    def _word_lp(self, ctx: tuple[str, ...], w: str) -> float:
+    # --- language scores -------------------------------------------------------------------------
+    def _lexicon_lp(self, ctx: tuple[str, ...], w: str) -> float | None:
+        """ln P_w(w | ctx) for a lexicon word or a lexicon word + possessive 's; None outside it."""
         key = ctx + (w,)
-        v = self._wlm_cache.get(key)
-        if v is None:
+        if key in self._wlm_cache:
+            return self._wlm_cache[key]
+        if w in self.word_set:
             v = self.lms.word.logprob(ctx, w)
-            if len(self._wlm_cache) > 200_000:
-                self._wlm_cache.clear()
-            self._wlm_cache[key] = v
+        elif w.endswith(POSSESSIVE) and w[:-2] in self.word_set:
+            v = self.lms.word.logprob(ctx, w[:-2]) + POSSESSIVE_LOGPROB
+        else:
+            v = None
+        if len(self._wlm_cache) > 200_000:
+            self._wlm_cache.clear()
+        self._wlm_cache[key] = v
         return v
 
     def _char_lp(self, w: str) -> float:
@@ -300,47 +349,135 @@ class Decoder:
             self._clm_cache[w] = v
         return v
 
-    def candidates(self, word: Word, params: DecoderParams) -> tuple[list[str], np.ndarray]:
-        E = touch_loglik(word.xy_mm, self.keymap.letter_centers_mm, params.var_x_mm2, params.var_y_mm2)
+    def word_logprob(self, ctx: tuple[str, ...], w: str, params: DecoderParams) -> float:
+        """ln P_w(w | ctx); a word outside the lexicon gets P(out of lexicon) x P_c(its spelling),
+        a distribution over all spellings, so a name typed on its keys can outscore a lexicon word."""
+        v = self._lexicon_lp(ctx, w)
+        return v if v is not None else params.oov_logprob + self._char_lp(w)
+
+    # --- one word's candidates -------------------------------------------------------------------
+    def _search(self, E: np.ndarray, params: DecoderParams) -> tuple[list[str], np.ndarray]:
         if self.reference:
             ids, scores = search_word_reference(self.lex, E, params, self.cfg)
         else:
             ids, scores = search_word(self.lex, E, params, self.cfg, self._scratch)
-        cands = [self.words[i] for i in ids]
-        lit = word.literal
-        if self.cfg.literal_candidate and lit not in cands and set(lit) <= self.keymap.letters:
+        return [self.words[i] for i in ids], np.asarray(scores, dtype=float)
+
+    def segment_candidates(self, seg: _Segment, params: DecoderParams) -> dict[str, float]:
+        """Candidate words for one segment with ln P(O|L)P_c(L): the trie's n-best, the literal
+        nearest-key string, and lexicon words + possessive 's when the last two touches allow it."""
+        E = seg.E
+        cands, scores = self._search(E, params)
+        out = dict(zip(cands, scores.tolist()))
+        lit = seg.literal
+        if self.cfg.literal_candidate and lit not in out and set(lit) <= self.keymap.letters:
             li = self.keymap.letter_index
-            s = float(sum(E[i, li[c]] for i, c in enumerate(lit))) + self._char_lp(lit)
-            cands.append(lit)
-            scores = np.append(scores, s)
-        return cands, np.asarray(scores, dtype=float)
+            out[lit] = float(sum(E[i, li[c]] for i, c in enumerate(lit))) + self._char_lp(lit)
+        if self._poss_keys is not None and len(E) >= 3:
+            ia, js = self._poss_keys
+            gate = self.cfg.possessive_gate
+            if E[-2, ia] >= E[-2].max() - gate and E[-1, js] >= E[-1].max() - gate:
+                tail = float(E[-2, ia] + E[-1, js])
+                base, bscores = self._search(E[:-2], params)
+                for b, s in zip(base, bscores.tolist()):
+                    w = b + POSSESSIVE
+                    if s + tail > out.get(w, -math.inf):
+                        out[w] = s + tail
+        return out
+
+    # --- compatibility: one word on its own --------------------------------------------------------
+    def candidates(self, word: Word, params: DecoderParams) -> tuple[list[str], np.ndarray]:
+        E = touch_loglik(word.xy_mm, self.keymap.letter_centers_mm, params.var_x_mm2, params.var_y_mm2)
+        out = self.segment_candidates(_Segment(E, word.literal), params)
+        return list(out), np.array(list(out.values()), dtype=float)
+
+    # --- the phrase ------------------------------------------------------------------------------
+    def _options(self, ph: PreparedPhrase, t: int, E: list[np.ndarray], S: list[np.ndarray],
+                 params: DecoderParams):
+        """Ways to read word token t: (last token used, segment keys, separators, extra score).
+
+        As typed; split at up to `max_splits` touches that may be spaces (split_penalty each); a
+        delimiter touch meant as a letter or as nothing (merge_penalty): a single one between t and
+        t+1 joins them into one word, else the first joins t or the last joins t+1."""
+        w = ph.words[t]
+        n = len(w.literal)
+        yield t, [("w", t, 0, n)], [w.delimiter], 0.0
+        best_letter = E[t].max(axis=1)
+        cand = [i for i in range(1, n - 1) if S[t][i] >= best_letter[i] - self.cfg.split_gate]
+        for k in range(1, min(self.cfg.max_splits, len(cand)) + 1):
+            for cut in itertools.combinations(cand, k):
+                if any(b - a < 2 for a, b in zip(cut, cut[1:])):
+                    continue  # an empty word between two spaces
+                bounds = (-1, *cut, n)
+                segs = [("w", t, a + 1, b) for a, b in zip(bounds, bounds[1:])]
+                extra = sum(params.lam * float(S[t][i]) + params.split_penalty for i in cut)
+                yield t, segs, [" "] * k + [w.delimiter], extra
+        d = w.delimiter
+        if not d or t + 1 >= len(ph.words):
+            return
+        merge = float(params.merge_penalty)
+        if len(d) == 1:
+            yield t + 1, [("m", t)], [ph.words[t + 1].delimiter], merge
+        else:
+            yield t, [("first", t)], [d[1:]], merge
+            yield t + 1, [("w", t, 0, n), ("last", t + 1)], [d[:-1], ph.words[t + 1].delimiter], merge
+
+    def _segment(self, ph: PreparedPhrase, key: tuple, E: list[np.ndarray], D: list[np.ndarray]) -> _Segment:
+        """The touches a segment key names (D: the delimiter touches' letter log-likelihoods)."""
+        kind, t = key[0], key[1]
+        words = ph.words
+        if kind == "w":
+            return _Segment(E[t][key[2]:key[3]], words[t].literal[key[2]:key[3]])
+        if kind == "m":
+            return _Segment(np.concatenate([E[t], D[t], E[t + 1]]), words[t].literal + "?" + words[t + 1].literal)
+        if kind == "first":
+            return _Segment(np.concatenate([E[t], D[t][:1]]), words[t].literal + "?")
+        return _Segment(np.concatenate([D[t - 1][-1:], E[t]]), "?" + words[t].literal)  # "last"
+
+    def decode_prepared(self, ph: PreparedPhrase, params: DecoderParams) -> str:
+        """Beam search over readings of the phrase, scored Σ λ·ln P(O|L)P_c(L) + (1 − λ)·ln P_w(L | S)
+        plus the re-segmentation terms; the best complete reading's text."""
+        if not ph.words:
+            return ph.leading
+        vx, vy = params.var_x_mm2, params.var_y_mm2
+        centers = self.keymap.letter_centers_mm
+        E = [touch_loglik(w.xy_mm, centers, vx, vy) for w in ph.words]
+        S = [self.keymap.space_loglik(w.xy_mm, vx, vy) for w in ph.words]
+        D = [touch_loglik(w.delimiter_xy_mm, centers, vx, vy) for w in ph.words]
+        order = self.lms.word.order
+        lam = params.lam
+        memo: dict[tuple, dict[str, float]] = {}
+        frontier: dict[int, list[_Hyp]] = {0: [_Hyp(0.0, (ph.leading,), (BOS,))]}
+        for t in range(len(ph.words)):
+            hyps = sorted(frontier.pop(t, []), key=lambda h: -h.score)[:self.cfg.hypotheses]
+            if not hyps:
+                continue
+            for last, segs, seps, extra in self._options(ph, t, E, S, params):
+                cur = [_Hyp(h.score + extra, h.parts, h.history) for h in hyps]
+                for key, sep in zip(segs, seps):
+                    cands = memo.get(key)
+                    if cands is None:
+                        cands = memo[key] = self.segment_candidates(self._segment(ph, key, E, D), params)
+                    ends_sentence = any(c in SENTENCE_END for c in sep)
+                    nxt = []
+                    for h in cur:
+                        ctx = h.history[-(order - 1):] if order > 1 else ()
+                        for c, a in cands.items():
+                            s = h.score + lam * a + (1.0 - lam) * self.word_logprob(ctx, c, params)
+                            nxt.append(_Hyp(s, h.parts + (c + sep,), (BOS,) if ends_sentence else h.history + (c,)))
+                    nxt.sort(key=lambda h: -h.score)
+                    cur = nxt[:self.cfg.hypotheses]
+                frontier.setdefault(last + 1, []).extend(cur)
+        best = max(frontier[len(ph.words)], key=lambda h: h.score)
+        return "".join(best.parts)
 
     def decode_word(self, word: Word, ctx: tuple[str, ...], params: DecoderParams) -> str:
+        """One word on its own, in context `ctx` (no re-segmentation)."""
         cands, scores = self.candidates(word, params)
         if not cands:
             return word.literal
-        if len(cands) == 1:
-            return cands[0]
-        post = np.exp(scores - scores.max())
-        post /= post.sum()
-        lw = np.array([self._word_lp(ctx, c) for c in cands])
-        pw = np.exp(lw - lw.max())
-        pw /= pw.sum()
-        return cands[int(np.argmax(params.lam * post + (1.0 - params.lam) * pw))]
-
-    def decode_prepared(self, ph: PreparedPhrase, params: DecoderParams) -> str:
-        out = [ph.leading]
-        order = self.lms.word.order
-        history: list[str] = [BOS]
-        for w in ph.words:
-            ctx = tuple(history[-(order - 1):]) if order > 1 else ()
-            dec = self.decode_word(w, ctx, params)
-            out.append(dec + w.delimiter)
-            history.append(dec)
-            if any(c in SENTENCE_END for c in w.delimiter):
-                history = [BOS]
-        return "".join(out)
-
+        total = [params.lam * a + (1.0 - params.lam) * self.word_logprob(ctx, c, params) for c, a in zip(cands, scores)]
+        return cands[int(np.argmax(total))]
 
 __all__ = ["DOMAINS", "Decoder", "DecoderParams", "PreparedPhrase", "SearchConfig", "cer", "levenshtein",
            "search_word", "search_word_reference", "touch_loglik", "EOS", "SPACE"]

@@ -37,6 +37,20 @@ class KeyMap:
         self.letter_index = {lab: i for i, lab in enumerate(self.letter_labels)}
         self.letter_centers_mm = np.array([self.centers_m[self.index[lab]] for lab in self.letter_labels]) * 1000.0
 
+    def space_loglik(self, xy_mm: np.ndarray, vx: float, vy: float) -> np.ndarray:
+        """ln density of each touch (N, 2 mm) under "meant as a space": uniform over the space bar,
+        Gaussian (the letters' variances) in the distance outside it; -inf without a space key."""
+        xy_mm = np.asarray(xy_mm, dtype=float).reshape(-1, 2)
+        if SPACE not in self.index:
+            return np.full(len(xy_mm), -np.inf)
+        c = self.centers_m[self.index[SPACE]] * 1000.0
+        hw, hh = (np.asarray(self.boxes[SPACE]) * 1000.0) if SPACE in self.boxes else (0.0, 0.0)
+        dx = np.maximum(np.abs(xy_mm[:, 0] - c[0]) - hw, 0.0)
+        dy = np.maximum(np.abs(xy_mm[:, 1] - c[1]) - hh, 0.0)
+        # a box of zero size is a Gaussian key like the letters: its normaliser is theirs
+        norm = np.log(max(2 * hw, np.sqrt(2 * np.pi * vx))) + np.log(max(2 * hh, np.sqrt(2 * np.pi * vy)))
+        return -0.5 * (dx * dx / vx + dy * dy / vy) - norm
+
     @property
     def letters(self) -> set[str]:
         return set(self.letter_labels)

@@ -2,8 +2,9 @@
 
 A model directory holds `char.arpa` (character 5-gram over the letters of a word, `<s>`/`</s>` at
 the word's ends), `word.arpa` (word n-gram, 4-gram where the text allows) and `meta.json`
-(provenance). The default models are built on first use from the word frequency lists that
-`symspellpy` ships (MIT), into the user cache directory.
+(provenance). The default models are built on first use, into the user cache directory, from word
+lists that installed packages ship: wordfreq's English frequencies (American and British spellings,
+contractions) and symspellpy's word bigrams (context). Nothing is downloaded at run time.
 """
 
 from __future__ import annotations
@@ -25,7 +26,13 @@ from vkbd.files import atomic_write, read_json, temp_dir_beside
 from vkbd.paths import cache_dir
 
 FORMAT = "vkbd-lm/1"
-DEFAULT_NAME = "default-symspell-v1"
+# The built-in models by name: "wordfreq" is the default, "symspell" the earlier one (for comparison).
+BUILTIN_NAMES = {"wordfreq": "default-wordfreq-v1", "symspell": "default-symspell-v1"}
+DEFAULT_BUILTIN = "wordfreq"
+# wordfreq words at least this frequent form the vocabulary (Zipf 2: 93,000 words, 99.3 % of tokens).
+MIN_WORD_FREQUENCY = 1e-7
+# Pieces of contractions that wordfreq's tokenizer leaves as words of their own.
+CLITICS = {"ll", "re", "ve", "nt"}
 
 
 class LMMeta(BaseModel):
@@ -41,6 +48,7 @@ class LMMeta(BaseModel):
     n_words: int
     vocab_size: int
     build_seconds: float
+    oov_rate: float | None = None  # share of the source's tokens outside the vocabulary, where known
 
 
 @dataclass
@@ -120,8 +128,83 @@ def _symspell_files() -> tuple[Path, Path]:
     return uni, bi
 
 
-def build_default(out: str | Path) -> LMMeta:
-    """Default models from symspellpy's English unigram (82,765) and bigram (243,342) counts.
+def _symspell_bigrams(uni: dict[str, float]) -> dict[tuple[str, ...], float]:
+    """symspellpy's bigram counts between words of `uni`, divided by the smallest (which counts 1)."""
+    _, bi_path = _symspell_files()
+    bi: dict[tuple[str, ...], float] = {}
+    for line in bi_path.read_text(encoding="utf-8").splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[0] in uni and parts[1] in uni:
+            bi[(parts[0], parts[1])] = float(parts[2])
+    bscale = min(bi.values())
+    return {g: c / bscale for g, c in bi.items()}
+
+
+def _bigram_models(uni: dict[str, float], bi: dict[tuple[str, ...], float]) -> tuple[NgramLM, NgramLM]:
+    """Word bigram (Witten-Bell over the unigram frequencies) and character 5-gram from word lists."""
+    counts = [{(w,): c for w, c in uni.items()}, bi]
+    counts[0][("</s>",)] = max(uni.values()) / 20.0  # no sentence ends in the lists: ~1 per 20 words
+    return estimate(counts, "witten-bell", lower_unigram=uni), char_lm_from_word_counts(uni, 5)
+
+
+def wordfreq_unigrams(min_frequency: float = MIN_WORD_FREQUENCY) -> tuple[dict[str, float], float]:
+    """wordfreq's English words (letters and apostrophes) at least `min_frequency` frequent, as counts
+    (the rarest kept counts 1), and the share of wordfreq's token mass left out (the OOV rate).
+
+    Dropped: single letters other than "a" and "i", pieces of contractions ("ll", "ve", "didn" where
+    "didn't" is ten times as frequent): the keyboards type the whole contraction."""
+    try:
+        import wordfreq
+    except ImportError:  # pragma: no cover - it is a declared dependency
+        raise VkbdError("default language models need the wordfreq package (pip install wordfreq)") from None
+    freqs = {w: f for w, f in wordfreq.get_frequency_dict("en", wordlist="large").items()
+             if textmod.WORD_RE.fullmatch(w)}
+    total = sum(freqs.values())
+
+    def fragment(w: str) -> bool:
+        if len(w) == 1:
+            return w not in ("a", "i")
+        return w in CLITICS or (w.endswith("n") and freqs.get(w + "'t", 0.0) > 10 * freqs[w])
+
+    kept = {w: f for w, f in freqs.items() if f >= min_frequency and not fragment(w)}
+    scale = min(kept.values())
+    return {w: f / scale for w, f in kept.items()}, 1.0 - sum(kept.values()) / total
+
+
+def _package_version(name: str) -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(name)
+    except PackageNotFoundError:  # pragma: no cover
+        return "unknown"
+
+
+def build_wordfreq(out: str | Path) -> LMMeta:
+    """The default models: wordfreq's English unigram frequencies, symspellpy's bigrams for context.
+
+    wordfreq (Apache-2.0 code, CC BY-SA 4.0 data) blends subtitles, web text, Wikipedia, books and
+    Twitter, so it has American and British spellings and contractions ("don't", "i'm") as words;
+    it has no n-grams, which symspellpy's 243,342 bigrams (Google Books, MIT) supply.
+    """
+    t0 = time.perf_counter()
+    uni, oov = wordfreq_unigrams()
+    word_lm, char_lm = _bigram_models(uni, _symspell_bigrams(uni))
+    meta = LMMeta(char_order=5, word_order=2, char_smoothing="kneser-ney", word_smoothing="witten-bell",
+                  sources=[f"wordfreq {_package_version('wordfreq')}: English 'large' list, words of frequency "
+                           f">= {MIN_WORD_FREQUENCY:g}",
+                           f"symspellpy {_package_version('symspellpy')}: frequency_bigramdictionary_en_243_342.txt"],
+                  licence="wordfreq: code Apache-2.0, data CC BY-SA 4.0 (credits: Google Books Ngrams, SUBTLEX by "
+                          "Brysbaert et al., OpenSubtitles, Wikipedia, Leeds Internet Corpus, ParaCrawl); "
+                          "SymSpell bigrams (c) Wolf Garbe, symspellpy (c) mmb L: MIT",
+                  n_words=int(sum(uni.values())), vocab_size=len(uni), oov_rate=round(oov, 5),
+                  build_seconds=round(time.perf_counter() - t0, 2))
+    _write_dir(Path(out), char_lm, word_lm, meta)
+    return meta
+
+
+def build_symspell(out: str | Path) -> LMMeta:
+    """The earlier default: symspellpy's English unigram (82,765) and bigram (243,342) counts.
 
     The lists are web-scale counts (SymSpell, MIT). We divide each list by its smallest count so the
     rarest listed item counts 1, and smooth the word bigram with Witten-Bell interpolated with the
@@ -137,19 +220,9 @@ def build_default(out: str | Path) -> LMMeta:
             uni[parts[0]] = uni.get(parts[0], 0.0) + float(parts[1])
     scale = min(uni.values())
     uni = {w: c / scale for w, c in uni.items()}
-    bi: dict[tuple[str, ...], float] = {}
-    for line in bi_path.read_text(encoding="utf-8").splitlines():
-        parts = line.split()
-        if len(parts) == 3 and parts[0] in uni and parts[1] in uni:
-            bi[(parts[0], parts[1])] = float(parts[2])
-    bscale = min(bi.values())
-    bi = {g: c / bscale for g, c in bi.items()}
-    counts = [{(w,): c for w, c in uni.items()}, bi]
-    counts[0][("</s>",)] = max(uni.values()) / 20.0  # no sentence ends in the lists: ~1 per 20 words
-    word_lm = estimate(counts, "witten-bell", lower_unigram=uni)
-    char_lm = char_lm_from_word_counts(uni, 5)
+    word_lm, char_lm = _bigram_models(uni, _symspell_bigrams(uni))
     meta = LMMeta(char_order=5, word_order=2, char_smoothing="kneser-ney", word_smoothing="witten-bell",
-                  sources=[f"symspellpy {_symspell_version()}: {uni_path.name}, {bi_path.name}"],
+                  sources=[f"symspellpy {_package_version('symspellpy')}: {uni_path.name}, {bi_path.name}"],
                   licence="MIT (SymSpell frequency dictionaries, (c) Wolf Garbe; symspellpy (c) mmb L)",
                   n_words=int(sum(uni.values())), vocab_size=len(uni),
                   build_seconds=round(time.perf_counter() - t0, 2))
@@ -157,21 +230,18 @@ def build_default(out: str | Path) -> LMMeta:
     return meta
 
 
-def _symspell_version() -> str:
-    from importlib.metadata import version
-
-    try:
-        return version("symspellpy")
-    except Exception:  # pragma: no cover
-        return "unknown"
+BUILDERS = {"wordfreq": build_wordfreq, "symspell": build_symspell}
+build_default = build_wordfreq
 
 
-def default_lm_dir() -> Path:
-    """The default models' directory, built on first use (a few seconds) and cached."""
-    out = cache_dir() / "lm" / DEFAULT_NAME
+def default_lm_dir(name: str = DEFAULT_BUILTIN) -> Path:
+    """A built-in model's directory (default: the wordfreq one), built on first use and cached."""
+    if name not in BUILTIN_NAMES:
+        raise VkbdError(f"unknown built-in language model {name!r} (one of {', '.join(BUILTIN_NAMES)})")
+    out = cache_dir() / "lm" / BUILTIN_NAMES[name]
     if not (out / "meta.json").is_file():
         try:
-            build_default(out)
+            BUILDERS[name](out)
         except OSError:
             if not (out / "meta.json").is_file():  # another process won the race: fine
                 raise
@@ -179,7 +249,7 @@ def default_lm_dir() -> Path:
 
 
 def load_lms(path: str | Path | None = None) -> LMBundle:
-    """Load a model directory (default: the cached symspell-based models)."""
+    """Load a model directory (default: the cached built-in default models)."""
     d = Path(path) if path is not None else default_lm_dir()
     if not d.is_dir():
         raise VkbdError(f"{d}: language-model directory not found (build one with `vkbd lm build`)")

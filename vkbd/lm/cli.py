@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import List
+from typing import List, Optional
 
 import typer
 
@@ -36,3 +36,21 @@ def lm_build_command(
     typer.echo(f"{output}: {meta.n_words} words, vocabulary {meta.vocab_size}, "
                f"word {meta.word_order}-gram ({meta.word_smoothing}), char {meta.char_order}-gram, "
                f"{meta.build_seconds:.1f} s")
+
+
+@lm_app.command("perplexity")
+def lm_perplexity_command(
+    text: Path = typer.Argument(..., help="plain text, one sentence per line (e.g. a phrase set)"),
+    lm: Optional[Path] = typer.Option(None, "--lm", help="language-model dir (default: a built-in one)"),
+    builtin: str = typer.Option("wordfreq", "--builtin", help="built-in model without --lm: wordfreq (the "
+                                "default) or symspell (the earlier default)"),
+) -> None:
+    """Word-model perplexity on a text, with its out-of-vocabulary rate."""
+    from vkbd.lm import text as textmod
+    from vkbd.lm.build import default_lm_dir, load_lms
+
+    lms = load_lms(lm if lm is not None else default_lm_dir(builtin))
+    lines = textmod.read_corpus(text).splitlines()
+    ppl, n, oov = lms.word.perplexity(textmod.words(line) for line in lines if textmod.words(line))
+    typer.echo(f"{text}: word perplexity {ppl:.1f} over {n} tokens (with </s>), OOV {100 * oov / n:.2f} % "
+               f"({lm if lm is not None else 'built-in ' + builtin})")

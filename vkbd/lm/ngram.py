@@ -84,6 +84,19 @@ class NgramLM:
         toks = [BOS, *tokens, EOS]
         return sum(self.logprob(toks[:i], toks[i]) for i in range(1, len(toks)))
 
+    def perplexity(self, sentences: Iterable[Sequence[str]]) -> tuple[float, int, int]:
+        """(perplexity, tokens, out-of-vocabulary tokens) over sentences, `</s>` counted as a token and
+        an unknown word scored as `<unk>` (so models with different vocabularies are compared with
+        their OOV rates beside)."""
+        total, n, oov = 0.0, 0, 0
+        for sent in sentences:
+            total += self.sentence_logprob(sent)
+            n += len(sent) + 1
+            oov += sum(1 for w in sent if (w,) not in self.probs[0])
+        if n == 0:
+            raise VkbdError("perplexity: the text has no words")
+        return math.exp(-total / n), n, oov
+
     # --- storage ---------------------------------------------------------------------------------
     def write_arpa(self, path: str | Path) -> None:
         """Write the standard ARPA text format (log10), via temp file + rename."""

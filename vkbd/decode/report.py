@@ -1,0 +1,56 @@
+"""What a decoder does to a set of phrases: the figures its acceptance is judged on.
+
+From a decoded table (`vkbd decode -o`): mean CER before and after, the share of phrases made worse
+and made better, the share of perfectly typed phrases (nearest-key string = stimulus) it changed, and
+the share of the stimuli's words with an apostrophe (contractions, possessives) that survive.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections import Counter
+
+import pandas as pd
+
+from vkbd.lm.text import words
+
+
+def apostrophe_words_kept(stimulus: str, decoded: str) -> tuple[int, int]:
+    """(kept, total) of the stimulus's words with an apostrophe, counted as a multiset."""
+    want = Counter(w for w in words(stimulus) if "'" in w)
+    have = Counter(words(decoded))
+    return sum(min(n, have[w]) for w, n in want.items()), sum(want.values())
+
+
+def summarise(df: pd.DataFrame) -> dict[str, float]:
+    """Acceptance figures of one decoded table (columns stimulus, typed, decoded, cer, cer_corr)."""
+    cer, corr = df["cer"].astype(float), df["cer_corr"].astype(float)
+    perfect = df["typed"].str.lower() == df["stimulus"].str.lower()
+    kept = [apostrophe_words_kept(s, d) for s, d in zip(df["stimulus"], df["decoded"])]
+    n_apos = sum(t for _, t in kept)
+    return dict(
+        phrases=len(df), cer=float(cer.mean()), cer_corr=float(corr.mean()),
+        ratio=float(corr.mean() / cer.mean()) if cer.mean() > 0 else float("nan"),
+        worse=float((corr > cer + 1e-12).mean()), better=float((corr < cer - 1e-12).mean()),
+        perfect=int(perfect.sum()),
+        perfect_changed=float((perfect & (df["decoded"].str.lower() != df["stimulus"].str.lower())).sum()
+                              / max(1, perfect.sum())),
+        apostrophe_words=n_apos,
+        apostrophe_kept=float(sum(k for k, _ in kept) / n_apos) if n_apos else float("nan"))
+
+
+def format_summary(name: str, s: dict[str, float]) -> str:
+    return (f"{name}: {s['phrases']} phrases  CER {100 * s['cer']:.2f} %  CER_corr {100 * s['cer_corr']:.2f} % "
+            f"(x{s['ratio']:.2f})  worse {100 * s['worse']:.1f} %  better {100 * s['better']:.1f} %  "
+            f"perfect changed {100 * s['perfect_changed']:.1f} % of {s['perfect']}  "
+            f"apostrophe words kept {100 * s['apostrophe_kept']:.1f} % of {s['apostrophe_words']}")
+
+
+def main(argv: list[str]) -> None:
+    """`python -m vkbd.decode.report DECODED.csv ...`: one line of figures per table."""
+    for path in argv:
+        print(format_summary(path, summarise(pd.read_csv(path, keep_default_na=False))))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
