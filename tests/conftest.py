@@ -32,6 +32,13 @@ def shared() -> Path:
     return SHARED
 
 
+@pytest.fixture(scope="session")
+def decoder_cache(tmp_path_factory) -> Path:
+    """One cache directory (built-in language models, compiled lexicons) for the decoder and tuner
+    tests of a run: the default models take ~20 s to build."""
+    return tmp_path_factory.mktemp("vkbd-cache")
+
+
 def run_cli(*args, cwd=None, timeout=300):
     """Run `python -m vkbd ARGS` as a user would; returns the CompletedProcess."""
     env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))

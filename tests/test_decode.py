@@ -27,8 +27,8 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory):
-    d = tmp_path_factory.mktemp("vkbd-cache")
+def cache(decoder_cache):
+    d = decoder_cache
     mp = pytest.MonkeyPatch()
     mp.setenv("VKBD_CACHE_DIR", str(d))
     yield d
@@ -205,8 +205,9 @@ def test_repeat_column_optional(good_df, tmp_path):
     assert [p.group[4] for p in phrases] == [0, 0]
 
 
-@pytest.mark.parametrize("bad, name", [({"ins_penalty": -1}, "ins_penalty"), ({"del_penalty": -21}, "del_penalty"),
-                                        ({"var_x_mm2": 5.0}, "var_x_mm2"), ({"var_y_mm2": 30}, "var_y_mm2"),
+@pytest.mark.parametrize("bad, name", [({"ins_penalty": -1}, "ins_penalty"), ({"del_penalty": -41}, "del_penalty"),
+                                        ({"var_x_mm2": 5.0}, "var_x_mm2"), ({"var_y_mm2": 101}, "var_y_mm2"),
+                                        ({"split_penalty": 1}, "split_penalty"), ({"oov_logprob": -41}, "oov_logprob"),
                                         ({"lam": 0.95}, "lam"), ({"kappa": 1}, "kappa")])
 def test_parameters_outside_domain(bad, name):
     with pytest.raises(VkbdError, match=rf"parameter {name}"):

@@ -23,10 +23,10 @@ PHRASES = ["my watch fell in the water", "the quick brown fox jumps over the laz
 
 
 @pytest.fixture(scope="module")
-def traces(tmp_path_factory):
+def traces(tmp_path_factory, decoder_cache):
     d = tmp_path_factory.mktemp("tune")
     mp = pytest.MonkeyPatch()
-    mp.setenv("VKBD_CACHE_DIR", str(d / "cache"))
+    mp.setenv("VKBD_CACHE_DIR", str(decoder_cache))
     km = hex_qwerty_keymap()
     # noisier than the default touch model assumes, so the defaults are visibly wrong
     for name, seed in (("tune", 1), ("eval", 2)):
@@ -92,6 +92,22 @@ def test_random_params_in_domains():
         DecoderParams.from_list(p)
         assert isinstance(p[0], int) and isinstance(p[2], float)
     assert random_params(5, 2) == random_params(5, 2)
+    for p in ps:
+        for v, (lo, hi) in zip(p, DOMAINS.values()):
+            assert lo <= v <= hi
+
+
+def test_wide_domain_reaches_beyond_the_papers():
+    from vkbd.decode.decoder import WIDE_DOMAINS
+
+    ps = random_params(200, seed=3, domain="wide")
+    names = list(WIDE_DOMAINS)
+    for p in ps:
+        DecoderParams.from_list(p)
+    var_x = [p[names.index("var_x_mm2")] for p in ps]
+    assert max(var_x) > DOMAINS["var_x_mm2"][1]
+    with pytest.raises(VkbdError, match="--domain"):
+        random_params(1, 0, domain="huge")
 
 
 def test_bad_history_is_rejected(traces, tmp_path):

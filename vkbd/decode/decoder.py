@@ -14,7 +14,6 @@ mixture whose weight λ means the same whatever the units of the touch density.)
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +21,7 @@ from pathlib import Path
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from vkbd.decode.defaults import load_defaults
 from vkbd.decode.keymap import DELIMITER_LABELS, SPACE, KeyMap
 from vkbd.decode.lexicon import Lexicon
 from vkbd.errors import VkbdError
@@ -33,8 +33,8 @@ from vkbd.metrics import cer, levenshtein
 LOG_2PI = math.log(2.0 * math.pi)
 SENTENCE_END = (".", "?", "!")
 
-# The paper's domains (Sect. 3.7): the one definition, used by validation and by the tuner's search space.
-# Integer bounds make an integer parameter (the ln-weight penalties); variances in mm² (σ from 2.5 to 5 mm).
+# The paper's domains (Sect. 3.7), the tuner's default search space. Integer bounds make an integer
+# parameter (the ln-weight penalties); variances in mm² (σ from 2.5 to 5 mm).
 DOMAINS: dict[str, tuple[int, int] | tuple[float, float]] = {
     "ins_penalty": (-20, -2),
     "del_penalty": (-20, -2),
@@ -46,11 +46,28 @@ DOMAINS: dict[str, tuple[int, int] | tuple[float, float]] = {
     "merge_penalty": (-20, 0),
     "oov_logprob": (-20.0, -2.0),
 }
+# A wider search space for touches noisier than the paper's (`vkbd tune decoder --domain wide`; the
+# shipped policies' optimum sits on the paper's edges); it also bounds what DecoderParams accepts.
+WIDE_DOMAINS: dict[str, tuple[int, int] | tuple[float, float]] = {
+    "ins_penalty": (-40, -2),
+    "del_penalty": (-40, -2),
+    "var_x_mm2": (6.25, 100.0),
+    "var_y_mm2": (6.25, 100.0),
+    "lam": (0.1, 0.9),
+    "split_penalty": (-40, 0),
+    "merge_penalty": (-40, 0),
+    "oov_logprob": (-40.0, -2.0),
+}
+SEARCH_DOMAINS = {"paper": DOMAINS, "wide": WIDE_DOMAINS}
 
 
-def _within_domain(name: str, default: float, description: str):
-    lo, hi = DOMAINS[name]
-    return Field(default, ge=lo, le=hi, description=description)
+_DEFAULTS = load_defaults()
+
+
+def _within_domain(name: str, description: str):
+    """A parameter bounded by the wide domain, defaulting to the tuned value in defaults.json."""
+    lo, hi = WIDE_DOMAINS[name]
+    return Field(_DEFAULTS[name], ge=lo, le=hi, description=description)
 
 
 class DecoderParams(BaseModel):
@@ -58,14 +75,14 @@ class DecoderParams(BaseModel):
     probability. Variances are of the touch Gaussian, in mm²."""
 
     model_config = ConfigDict(extra="forbid")
-    ins_penalty: int = _within_domain("ins_penalty", -8, "κ for a touch being an insertion (ln weight)")
-    del_penalty: int = _within_domain("del_penalty", -8, "κ for an omission before a touch (ln weight)")
-    var_x_mm2: float = _within_domain("var_x_mm2", 12.5, "touch-model variance along x, mm²")
-    var_y_mm2: float = _within_domain("var_y_mm2", 12.5, "touch-model variance along y, mm²")
-    lam: float = _within_domain("lam", 0.5, "λ: weight of touch+char model vs word LM")
-    split_penalty: int = _within_domain("split_penalty", -6, "ln weight for a touch off the space bar meant as a space")
-    merge_penalty: int = _within_domain("merge_penalty", -10, "ln weight for a space-bar touch meant as nothing")
-    oov_logprob: float = _within_domain("oov_logprob", -8.0, "ln P(the word is outside the lexicon)")
+    ins_penalty: int = _within_domain("ins_penalty", "κ for a touch being an insertion (ln weight)")
+    del_penalty: int = _within_domain("del_penalty", "κ for an omission before a touch (ln weight)")
+    var_x_mm2: float = _within_domain("var_x_mm2", "touch-model variance along x, mm²")
+    var_y_mm2: float = _within_domain("var_y_mm2", "touch-model variance along y, mm²")
+    lam: float = _within_domain("lam", "λ: weight of touch+char model vs word LM")
+    split_penalty: int = _within_domain("split_penalty", "ln weight for a touch off the space bar meant as a space")
+    merge_penalty: int = _within_domain("merge_penalty", "ln weight for a space-bar touch meant as nothing")
+    oov_logprob: float = _within_domain("oov_logprob", "ln P(the word is outside the lexicon)")
 
     @classmethod
     def parse(cls, data: dict, source: str = "parameters") -> "DecoderParams":
@@ -75,7 +92,7 @@ class DecoderParams(BaseModel):
         except ValidationError as exc:
             err = exc.errors()[0]
             name = ".".join(str(p) for p in err["loc"]) or "?"
-            lo_hi = DOMAINS.get(name)
+            lo_hi = WIDE_DOMAINS.get(name)
             dom = f" (domain [{lo_hi[0]}, {lo_hi[1]}])" if lo_hi else ""
             raise VkbdError(f"{source}: parameter {name}: {err['msg']}{dom}, got {err.get('input')!r}") from None
 
@@ -105,15 +122,14 @@ class DecoderParams(BaseModel):
 @dataclass(frozen=True)
 class SearchConfig:
     """Search settings (not tuned): beam width in nats, token cap, n-best size, literal candidate;
-    which touches may be a space (`split_gate` nats of their best letter key, at most `max_splits` per
-    word), which may end in a possessive 's (`possessive_gate`), and phrase hypotheses kept."""
+    which touches may be a space (within `split_gate` nats of their best letter key), which may end in
+    a possessive 's (`possessive_gate`), and phrase hypotheses kept per position."""
 
     beam: float = 12.0
     max_tokens: int = 128
     nbest: int = 16
     literal_candidate: bool = True
     split_gate: float = 14.0
-    max_splits: int = 2
     possessive_gate: float = 6.0
     hypotheses: int = 8
 
@@ -392,35 +408,32 @@ class Decoder:
         return list(out), np.array(list(out.values()), dtype=float)
 
     # --- the phrase ------------------------------------------------------------------------------
-    def _options(self, ph: PreparedPhrase, t: int, E: list[np.ndarray], S: list[np.ndarray],
-                 params: DecoderParams):
-        """Ways to read word token t: (last token used, segment keys, separators, extra score).
+    def _steps(self, ph: PreparedPhrase, t: int, a: int, E: list[np.ndarray], S: list[np.ndarray],
+               params: DecoderParams):
+        """Ways to read on from touch a of word token t: (next position, segment keys, separators,
+        extra score). A position is (token, touch offset); the last position is (len(words), 0).
 
-        As typed; split at up to `max_splits` touches that may be spaces (split_penalty each); a
-        delimiter touch meant as a letter or as nothing (merge_penalty): a single one between t and
-        t+1 joins them into one word, else the first joins t or the last joins t+1."""
+        The word ends at a touch that may be a space (split_penalty + λ ln P(o | space)) or at the
+        token's end; or a delimiter touch was meant as a letter or as nothing (merge_penalty): a
+        single one between t and t+1 joins them into one word, else the first joins t or the last
+        joins t+1."""
         w = ph.words[t]
         n = len(w.literal)
-        yield t, [("w", t, 0, n)], [w.delimiter], 0.0
         best_letter = E[t].max(axis=1)
-        cand = [i for i in range(1, n - 1) if S[t][i] >= best_letter[i] - self.cfg.split_gate]
-        for k in range(1, min(self.cfg.max_splits, len(cand)) + 1):
-            for cut in itertools.combinations(cand, k):
-                if any(b - a < 2 for a, b in zip(cut, cut[1:])):
-                    continue  # an empty word between two spaces
-                bounds = (-1, *cut, n)
-                segs = [("w", t, a + 1, b) for a, b in zip(bounds, bounds[1:])]
-                extra = sum(params.lam * float(S[t][i]) + params.split_penalty for i in cut)
-                yield t, segs, [" "] * k + [w.delimiter], extra
+        gate = self.cfg.split_gate
+        for c in range(a + 1, n - 1):
+            if S[t][c] >= best_letter[c] - gate:
+                yield (t, c + 1), [("w", t, a, c)], [" "], params.lam * float(S[t][c]) + params.split_penalty
+        yield (t + 1, 0), [("w", t, a, n)], [w.delimiter], 0.0
         d = w.delimiter
         if not d or t + 1 >= len(ph.words):
             return
         merge = float(params.merge_penalty)
         if len(d) == 1:
-            yield t + 1, [("m", t)], [ph.words[t + 1].delimiter], merge
+            yield (t + 2, 0), [("m", t, a)], [ph.words[t + 1].delimiter], merge
         else:
-            yield t, [("first", t)], [d[1:]], merge
-            yield t + 1, [("w", t, 0, n), ("last", t + 1)], [d[:-1], ph.words[t + 1].delimiter], merge
+            yield (t + 1, 0), [("first", t, a)], [d[1:]], merge
+            yield (t + 2, 0), [("w", t, a, n), ("last", t + 1)], [d[:-1], ph.words[t + 1].delimiter], merge
 
     def _segment(self, ph: PreparedPhrase, key: tuple, E: list[np.ndarray], D: list[np.ndarray]) -> _Segment:
         """The touches a segment key names (D: the delimiter touches' letter log-likelihoods)."""
@@ -429,9 +442,11 @@ class Decoder:
         if kind == "w":
             return _Segment(E[t][key[2]:key[3]], words[t].literal[key[2]:key[3]])
         if kind == "m":
-            return _Segment(np.concatenate([E[t], D[t], E[t + 1]]), words[t].literal + "?" + words[t + 1].literal)
+            a = key[2]
+            return _Segment(np.concatenate([E[t][a:], D[t], E[t + 1]]), words[t].literal[a:] + "?" + words[t + 1].literal)
         if kind == "first":
-            return _Segment(np.concatenate([E[t], D[t][:1]]), words[t].literal + "?")
+            a = key[2]
+            return _Segment(np.concatenate([E[t][a:], D[t][:1]]), words[t].literal[a:] + "?")
         return _Segment(np.concatenate([D[t - 1][-1:], E[t]]), "?" + words[t].literal)  # "last"
 
     def decode_prepared(self, ph: PreparedPhrase, params: DecoderParams) -> str:
@@ -447,12 +462,14 @@ class Decoder:
         order = self.lms.word.order
         lam = params.lam
         memo: dict[tuple, dict[str, float]] = {}
-        frontier: dict[int, list[_Hyp]] = {0: [_Hyp(0.0, (ph.leading,), (BOS,))]}
-        for t in range(len(ph.words)):
-            hyps = sorted(frontier.pop(t, []), key=lambda h: -h.score)[:self.cfg.hypotheses]
-            if not hyps:
-                continue
-            for last, segs, seps, extra in self._options(ph, t, E, S, params):
+        end = (len(ph.words), 0)
+        frontier: dict[tuple[int, int], list[_Hyp]] = {(0, 0): [_Hyp(0.0, (ph.leading,), (BOS,))]}
+        while True:
+            pos = min(frontier)
+            if pos >= end:
+                break
+            hyps = sorted(frontier.pop(pos), key=lambda h: -h.score)[:self.cfg.hypotheses]
+            for nxt_pos, segs, seps, extra in self._steps(ph, pos[0], pos[1], E, S, params):
                 cur = [_Hyp(h.score + extra, h.parts, h.history) for h in hyps]
                 for key, sep in zip(segs, seps):
                     cands = memo.get(key)
@@ -467,8 +484,8 @@ class Decoder:
                             nxt.append(_Hyp(s, h.parts + (c + sep,), (BOS,) if ends_sentence else h.history + (c,)))
                     nxt.sort(key=lambda h: -h.score)
                     cur = nxt[:self.cfg.hypotheses]
-                frontier.setdefault(last + 1, []).extend(cur)
-        best = max(frontier[len(ph.words)], key=lambda h: h.score)
+                frontier.setdefault(nxt_pos, []).extend(cur)
+        best = max(frontier[end], key=lambda h: h.score)
         return "".join(best.parts)
 
     def decode_word(self, word: Word, ctx: tuple[str, ...], params: DecoderParams) -> str:
@@ -479,5 +496,5 @@ class Decoder:
         total = [params.lam * a + (1.0 - params.lam) * self.word_logprob(ctx, c, params) for c, a in zip(cands, scores)]
         return cands[int(np.argmax(total))]
 
-__all__ = ["DOMAINS", "Decoder", "DecoderParams", "PreparedPhrase", "SearchConfig", "cer", "levenshtein",
+__all__ = ["DOMAINS", "SEARCH_DOMAINS", "WIDE_DOMAINS", "Decoder", "DecoderParams", "PreparedPhrase", "SearchConfig", "cer", "levenshtein",
            "search_word", "search_word_reference", "touch_loglik", "EOS", "SPACE"]

@@ -46,10 +46,23 @@ def format_summary(name: str, s: dict[str, float]) -> str:
             f"apostrophe words kept {100 * s['apostrophe_kept']:.1f} % of {s['apostrophe_words']}")
 
 
+def without_stalls(decoded: pd.DataFrame, phrases: pd.DataFrame) -> pd.DataFrame:
+    """The decoded phrases whose simulation had no timeout (`vkbd simulate`'s per-phrase table):
+    a stalled phrase lost its tail, which no decoder can restore."""
+    keys = ["participant", "condition", "phrase_id", "repeat"]
+    ok = phrases.loc[phrases["timeouts"].astype(int) == 0, keys].astype(str)
+    merged = decoded.astype({k: str for k in keys}).merge(ok, on=keys)
+    return merged
+
+
 def main(argv: list[str]) -> None:
-    """`python -m vkbd.decode.report DECODED.csv ...`: one line of figures per table."""
-    for path in argv:
-        print(format_summary(path, summarise(pd.read_csv(path, keep_default_na=False))))
+    """`python -m vkbd.decode.report DECODED.csv [SIMULATED-PHRASES.csv]`: the figures of all phrases,
+    and with the simulation's per-phrase table, of the phrases without a stall."""
+    df = pd.read_csv(argv[0], keep_default_na=False)
+    print(format_summary(argv[0], summarise(df)))
+    if len(argv) > 1:
+        ok = without_stalls(df, pd.read_csv(argv[1], keep_default_na=False))
+        print(format_summary(f"{argv[0]} without stalls", summarise(ok)))
 
 
 if __name__ == "__main__":

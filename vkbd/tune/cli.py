@@ -37,6 +37,8 @@ def tune_decoder_command(
     workers: Optional[int] = typer.Option(None, "--workers", help="worker processes (default: min(parallel, CPUs))"),
     baseline_random: int = typer.Option(0, "--baseline-random", help="also score N random parameter sets"),
     seed: int = typer.Option(0, "--seed", help="optimizer / random-baseline seed"),
+    domain: str = typer.Option("paper", "--domain", help="search space: paper (Sect. 3.7's domains) or wide "
+                               "(for touches noisier than the paper's; docs/decoder.md)"),
     output: Path = typer.Option(Path("tune-decoder"), "-o", "--output", help="output directory"),
     resume: bool = typer.Option(False, "--resume", help="continue from OUTPUT/history.csv"),
     layout: Optional[Path] = typer.Option(None, "--layout", help="layout JSON (default: the one the traces record, "
@@ -46,13 +48,17 @@ def tune_decoder_command(
         "evaluate the points on this dask.distributed scheduler (tcp://HOST:8786); its workers must be able "
         "to read the trace files at the same paths")),
 ) -> None:
-    """Tune the decoder's five parameters by Bayesian optimisation (mean CER_corr)."""
+    """Tune the decoder's parameters by Bayesian optimisation (mean CER_corr)."""
     from vkbd.decode.session import Session, SessionSpec
     from vkbd.errors import VkbdError
     from vkbd.tune.tuner import TuneConfig, tune
 
     if workers is not None and workers < 1:
         raise VkbdError(f"--workers must be at least 1, got {workers}")
+    from vkbd.decode.decoder import SEARCH_DOMAINS
+
+    if domain not in SEARCH_DOMAINS:
+        raise VkbdError(f"--domain must be one of {', '.join(SEARCH_DOMAINS)}, got {domain!r}")
     from vkbd import provenance
     from vkbd.files import check_output
 
@@ -71,7 +77,7 @@ def tune_decoder_command(
     if eval_spec is not None:
         Session(eval_spec)
     cfg = TuneConfig(iterations=iterations, parallel=parallel, workers=workers, seed=seed,
-                     baseline_random=baseline_random, resume=resume)
+                     baseline_random=baseline_random, resume=resume, domain=domain)
     log = lambda s: typer.echo(s, err=True)  # noqa: E731
     if scheduler is None:
         res = tune(spec, cfg, output, eval_spec, log=log, made_from=made_from)

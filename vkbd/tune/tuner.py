@@ -26,7 +26,7 @@ from typing import Callable
 import numpy as np
 import pandas as pd
 
-from vkbd.decode.decoder import DOMAINS, DecoderParams
+from vkbd.decode.decoder import DOMAINS, SEARCH_DOMAINS, DecoderParams
 from vkbd.decode.session import SessionSpec, evaluate_params
 from vkbd.errors import VkbdError
 from vkbd.files import atomic_path, atomic_write
@@ -45,14 +45,17 @@ class TuneConfig:
     seed: int = 0
     baseline_random: int = 0
     resume: bool = False
+    domain: str = "paper"  # search space: "paper" (Sect. 3.7) or "wide" (SEARCH_DOMAINS)
 
 
-def search_space():
-    """The decoder's parameter domains (DOMAINS) as skopt dimensions, uniform priors."""
+def search_space(domain: str = "paper"):
+    """The decoder's parameter domains (the paper's by default) as skopt dimensions, uniform priors."""
     from skopt.space import Integer, Real
 
+    if domain not in SEARCH_DOMAINS:
+        raise VkbdError(f"--domain must be one of {', '.join(SEARCH_DOMAINS)}, got {domain!r}")
     return [(Integer if isinstance(lo, int) else Real)(lo, hi, name=name, prior="uniform")
-            for name, (lo, hi) in DOMAINS.items()]
+            for name, (lo, hi) in SEARCH_DOMAINS[domain].items()]
 
 
 class SerialExecutor:
@@ -128,11 +131,11 @@ def plot_convergence(history: pd.DataFrame, path: Path) -> None:
     plt.close(fig)
 
 
-def random_params(n: int, seed: int) -> list[list]:
-    """`n` sets drawn uniformly from the paper's domains (integers for the penalties)."""
+def random_params(n: int, seed: int, domain: str = "paper") -> list[list]:
+    """`n` sets drawn uniformly from the domains (the paper's by default; integers for the penalties)."""
     from skopt.space import Space
 
-    return [DecoderParams.plain_list(x) for x in Space(search_space()).rvs(n_samples=n, random_state=seed)]
+    return [DecoderParams.plain_list(x) for x in Space(search_space(domain)).rvs(n_samples=n, random_state=seed)]
 
 
 def win_rate(tuned: float, baseline: np.ndarray, top_fraction: float = 0.25) -> tuple[float, np.ndarray]:
@@ -172,7 +175,7 @@ def tune(spec: SessionSpec, cfg: TuneConfig, out: Path, eval_spec: SessionSpec |
         history = pd.DataFrame(columns=HISTORY_COLUMNS)
     out.mkdir(parents=True, exist_ok=True)
 
-    opt = Optimizer(search_space(), base_estimator="GP", acq_func="gp_hedge", acq_optimizer="lbfgs",
+    opt = Optimizer(search_space(cfg.domain), base_estimator="GP", acq_func="gp_hedge", acq_optimizer="lbfgs",
                     random_state=cfg.seed)
     if len(history):
         with single_blas_thread():
@@ -214,7 +217,7 @@ def tune(spec: SessionSpec, cfg: TuneConfig, out: Path, eval_spec: SessionSpec |
         best_y = float(history.loc[i_best, "cer_corr"])
         timings = dict(total_s=round(time.perf_counter() - t0, 2), ask_s=round(t_ask, 2), tell_s=round(t_tell, 2),
                        evaluate_s=round(t_eval, 2))
-        summary: dict = dict(params=best.model_dump(), cer_corr=best_y, evaluations=len(history),
+        summary: dict = dict(params=best.model_dump(), cer_corr=best_y, evaluations=len(history), domain=cfg.domain,
                              traces=spec.traces, seed=cfg.seed, timings_this_invocation=timings)
         if made_from:
             summary["made_from"] = made_from
@@ -225,7 +228,7 @@ def tune(spec: SessionSpec, cfg: TuneConfig, out: Path, eval_spec: SessionSpec |
             summary["eval"] = dict(traces=target.traces, tuned_cer_corr=float(tuned_eval),
                                    default_cer_corr=float(default_eval))
             if cfg.baseline_random:
-                rs = random_params(cfg.baseline_random, cfg.seed + 1)
+                rs = random_params(cfg.baseline_random, cfg.seed + 1, cfg.domain)
                 ys = [float(y) for y in ex.map(evaluate_params, rs, [target] * len(rs))]
                 base = pd.DataFrame([[*x, y] for x, y in zip(rs, ys)], columns=[*PARAM_NAMES, "cer_corr"])
                 with atomic_write(out / "random-baseline.csv") as fh:

@@ -1,0 +1,39 @@
+"""The decoder's built-in parameters: the tuned optimum on the shipped policies' traces.
+
+`defaults.json` beside this module holds the parameters and how they were obtained (the tuning run's
+summary: traces, their provenance, evaluations, seed). `bash benchmarks/evaluate_decoder.sh` with
+UPDATE_DEFAULTS=1 re-tunes and rewrites it through `python -m vkbd.decode.defaults BEST_JSON`, so the
+defaults follow retrained policies with one command.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+DEFAULTS_PATH = Path(__file__).resolve().parent / "defaults.json"
+
+
+def load_defaults() -> dict:
+    """The parameter values of defaults.json (a plain mapping; DecoderParams validates them)."""
+    return dict(json.loads(DEFAULTS_PATH.read_text(encoding="utf-8"))["params"])
+
+
+def write_defaults(best_json: str | Path) -> dict:
+    """Make a `vkbd tune decoder` best.json the built-in defaults (validated, temp file then rename)."""
+    from vkbd.decode.decoder import DecoderParams
+    from vkbd.files import atomic_write, read_json
+
+    best = read_json(best_json, "tuning summary")
+    params = DecoderParams.load(best_json).model_dump()
+    record = dict(params=params, obtained_by="vkbd tune decoder (benchmarks/evaluate_decoder.sh)",
+                  cer_corr_on_tuning_traces=best.get("cer_corr"), evaluations=best.get("evaluations"),
+                  seed=best.get("seed"), made_from=best.get("made_from"), eval=best.get("eval"))
+    with atomic_write(DEFAULTS_PATH) as fh:
+        fh.write(json.dumps(record, indent=2) + "\n")
+    return params
+
+
+if __name__ == "__main__":
+    print(write_defaults(sys.argv[1]))
