@@ -20,20 +20,33 @@ def load_defaults() -> dict:
     return dict(json.loads(DEFAULTS_PATH.read_text(encoding="utf-8"))["params"])
 
 
-def write_defaults(best_json: str | Path) -> dict:
+def _without_machine_paths(value):
+    """The record with absolute paths cut to file names: it is committed, machines differ."""
+    if isinstance(value, dict):
+        return {k: _without_machine_paths(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_without_machine_paths(v) for v in value]
+    if isinstance(value, str) and value.startswith("/"):
+        return Path(value).name
+    return value
+
+
+def write_defaults(best_json: str | Path, note: str = "") -> dict:
     """Make a `vkbd tune decoder` best.json the built-in defaults (validated, temp file then rename)."""
     from vkbd.decode.decoder import DecoderParams
     from vkbd.files import atomic_write, read_json
 
     best = read_json(best_json, "tuning summary")
     params = DecoderParams.load(best_json).model_dump()
-    record = dict(params=params, obtained_by="vkbd tune decoder (benchmarks/evaluate_decoder.sh)",
+    record = dict(params=params, obtained_by="vkbd tune decoder (benchmarks/evaluate_decoder.sh)" + note,
                   cer_corr_on_tuning_traces=best.get("cer_corr"), evaluations=best.get("evaluations"),
-                  seed=best.get("seed"), made_from=best.get("made_from"), eval=best.get("eval"))
+                  seed=best.get("seed"), domain=best.get("domain", "paper"),
+                  made_from=_without_machine_paths(best.get("made_from")),
+                  eval=_without_machine_paths(best.get("eval")))
     with atomic_write(DEFAULTS_PATH) as fh:
         fh.write(json.dumps(record, indent=2) + "\n")
     return params
 
 
 if __name__ == "__main__":
-    print(write_defaults(sys.argv[1]))
+    print(write_defaults(sys.argv[1], "".join(f"; {a}" for a in sys.argv[2:])))
