@@ -11,7 +11,8 @@
 # Needs ../shared (the MacKenzie & Soukoreff phrase set) for the tuning phrases only.
 # Usage: bash benchmarks/evaluate_decoder.sh [OUT_DIR] [N_TUNE] [ITER] [RANDOM]   (defaults: runs/evaldec 160 96 0)
 # The built-in defaults (vkbd/decode/defaults.json) are OUT_DIR/tune/best.json of this script:
-#   UPDATE_DEFAULTS=1 bash benchmarks/evaluate_decoder.sh ...   copies the tuned set there.
+#   UPDATE_DEFAULTS=1 bash benchmarks/evaluate_decoder.sh ...   copies the tuned set there, with the
+#   out-of-lexicon log-probability calibrated to the default language model (vkbd/decode/defaults.py).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-runs/evaldec}

@@ -20,6 +20,20 @@ def load_defaults() -> dict:
     return dict(json.loads(DEFAULTS_PATH.read_text(encoding="utf-8"))["params"])
 
 
+OOV_NOTE = ("not the tuned value: ln of the default language model's out-of-vocabulary token rate (its "
+            "meta.json oov_rate); tuning phrases without names only show the cost of garbage literals")
+
+
+def calibrated_oov_logprob() -> float:
+    """ln of the default language model's out-of-vocabulary token rate (docs/decoder.md)."""
+    import math
+
+    from vkbd.files import read_json
+    from vkbd.lm.build import default_lm_dir
+
+    return round(math.log(read_json(default_lm_dir() / "meta.json", "language-model metadata")["oov_rate"]), 2)
+
+
 def _without_machine_paths(value):
     """The record with absolute paths cut to file names: it is committed, machines differ."""
     if isinstance(value, dict):
@@ -37,8 +51,10 @@ def write_defaults(best_json: str | Path, note: str = "") -> dict:
     from vkbd.files import atomic_write, read_json
 
     best = read_json(best_json, "tuning summary")
-    params = DecoderParams.load(best_json).model_dump()
-    record = dict(params=params, obtained_by="vkbd tune decoder (benchmarks/evaluate_decoder.sh)" + note,
+    tuned = DecoderParams.load(best_json).model_dump()
+    params = dict(tuned, oov_logprob=calibrated_oov_logprob())
+    record = dict(params=params, tuned_params=tuned, oov_logprob_calibrated=OOV_NOTE,
+                  obtained_by="vkbd tune decoder (benchmarks/evaluate_decoder.sh)" + note,
                   cer_corr_on_tuning_traces=best.get("cer_corr"), evaluations=best.get("evaluations"),
                   seed=best.get("seed"), domain=best.get("domain", "paper"),
                   made_from=_without_machine_paths(best.get("made_from")),
