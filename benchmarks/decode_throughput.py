@@ -80,7 +80,8 @@ def main() -> None:
     tot = st.total_tt  # type: ignore[attr-defined]
     parts = {}
     for (fname, _, func), (_, _, tt, ct, _) in st.stats.items():  # type: ignore[attr-defined]
-        if func in ("search_word", "touch_loglik", "_word_lp", "decode_word", "levenshtein", "_char_lp"):
+        if func in ("search_word", "touch_loglik", "_lexicon_lp", "segment_candidates", "levenshtein",
+                    "_char_lp"):
             parts[func] = ct
     print("one evaluation, cumulative s: " + ", ".join(f"{k} {v:.3f}" for k, v in sorted(parts.items())) +
           f" (total {tot:.3f})")

@@ -401,12 +401,6 @@ class Decoder:
                         out[w] = s + tail
         return out
 
-    # --- compatibility: one word on its own --------------------------------------------------------
-    def candidates(self, word: Word, params: DecoderParams) -> tuple[list[str], np.ndarray]:
-        E = touch_loglik(word.xy_mm, self.keymap.letter_centers_mm, params.var_x_mm2, params.var_y_mm2)
-        out = self.segment_candidates(_Segment(E, word.literal), params)
-        return list(out), np.array(list(out.values()), dtype=float)
-
     # --- the phrase ------------------------------------------------------------------------------
     def _steps(self, ph: PreparedPhrase, t: int, a: int, E: list[np.ndarray], S: list[np.ndarray],
                params: DecoderParams):
@@ -488,13 +482,7 @@ class Decoder:
         best = max(frontier[end], key=lambda h: h.score)
         return "".join(best.parts)
 
-    def decode_word(self, word: Word, ctx: tuple[str, ...], params: DecoderParams) -> str:
-        """One word on its own, in context `ctx` (no re-segmentation)."""
-        cands, scores = self.candidates(word, params)
-        if not cands:
-            return word.literal
-        total = [params.lam * a + (1.0 - params.lam) * self.word_logprob(ctx, c, params) for c, a in zip(cands, scores)]
-        return cands[int(np.argmax(total))]
 
-__all__ = ["DOMAINS", "SEARCH_DOMAINS", "WIDE_DOMAINS", "Decoder", "DecoderParams", "PreparedPhrase", "SearchConfig", "cer", "levenshtein",
+__all__ = ["DOMAINS", "SEARCH_DOMAINS", "WIDE_DOMAINS", "Decoder", "DecoderParams", "PreparedPhrase", "SearchConfig",
+           "cer", "levenshtein",
            "search_word", "search_word_reference", "touch_loglik", "EOS", "SPACE"]
