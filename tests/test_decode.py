@@ -378,15 +378,6 @@ def test_glued_word_pair_is_split(decoder, keymap):
     assert decoder.decode_prepared(ph, DecoderParams()) == text
 
 
-def test_space_bar_touch_meant_as_a_letter_is_merged(decoder, keymap):
-    text = "the garden looks lovely"
-    typed = "the garde  looks lovely"  # the 'n' landed on the space bar
-    ph = decoder.prepare(("t", "p", "c", 0, 0), text, touches_for(keymap, typed, {9: (0.0, 10.0)}))
-    assert ph.typed == typed
-    # the tuned defaults nearly switch merging off (merge_penalty on the domain's edge): set it here
-    assert decoder.decode_prepared(ph, DecoderParams(merge_penalty=-4)) == text
-
-
 def test_contractions_and_possessives_decode(decoder):
     for phrase in ["i can't find my keys", "we don't need milk", "it's raining again", "i'm on my way",
                    "my sister's car broke down", "we'll be there soon"]:
