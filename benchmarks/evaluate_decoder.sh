@@ -12,7 +12,7 @@
 # Usage: bash benchmarks/evaluate_decoder.sh [OUT_DIR] [N_TUNE] [ITER] [RANDOM]   (defaults: runs/evaldec 160 96 0)
 # The built-in defaults (vkbd/decode/defaults.json) are OUT_DIR/tune/best.json of this script:
 #   UPDATE_DEFAULTS=1 bash benchmarks/evaluate_decoder.sh ...   copies the tuned set there, with the
-#   out-of-lexicon log-probability calibrated to the default language model (vkbd/decode/defaults.py).
+#   out-of-lexicon log-probability calibrated to the default language model (vkbd/decode/defaults.py; written by vkbd/decode/update_defaults.py).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-runs/evaldec}
@@ -52,7 +52,7 @@ PY
 $VKBD tune decoder "$OUT/tune-both.csv" --eval "$OUT/everyday-both.csv" --iterations "$ITER" --parallel 8 --workers 2 \
   --baseline-random "$RANDOM_SETS" --seed 0 -o "$OUT/tune"
 if [ "${UPDATE_DEFAULTS:-0}" = 1 ]; then
-  python -m vkbd.decode.defaults "$OUT/tune/best.json"
+  python -m vkbd.decode.update_defaults "$OUT/tune/best.json"
 fi
 for cond in surface mid-air; do
   $VKBD decode "$OUT/everyday-$cond.csv" --params "$OUT/tune/best.json" -o "$OUT/decoded-tuned-$cond.csv"

@@ -91,6 +91,9 @@ def main() -> None:
     print("errors by W: " + ", ".join(f"{w:.0f} mm {e / max(n, 1):.1%}" for w, (e, n) in errors_by_w.items()))
     print(f"peak speed {np.mean(peaks) if peaks else float('nan'):.2f} m/s, single-peaked "
           f"{np.mean(single) if single else float('nan'):.0%} of {len(single)} movements")
+    if len(ids) < 2:
+        print("R2=nan a=nan ms b=nan ms/bit (fewer than two conditions with a correct tap)")
+        return
     x, y = np.array(ids), np.array(mts)
     b, a = np.polyfit(x, y, 1)
     r2 = 1 - ((y - (a + b * x)) ** 2).sum() / ((y - y.mean()) ** 2).sum()

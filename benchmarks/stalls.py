@@ -1,6 +1,6 @@
 """Why hands stall: the state of the arm at every character that timed out (no press within the episode).
 
-    python benchmarks/stalls.py [--policies DIR] [--phrases FILE] [--limit 60] [--hands 2] [--seed 13]
+    python benchmarks/stalls.py [--policies DIR] [--layout FILE] [--phrases FILE] [--limit 60] [--hands 2] [--seed 13]
 
 Runs DIR/mid-air and DIR/surface (default: the shipped policies) on the same phrases (lower-cased, the
 MacKenzie & Soukoreff set when ../shared has it) and, for each character that timed out, records at the
@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from vkbd.env.core import TypingBatch
-from vkbd.layout import default_layout
+from vkbd.layout import default_layout, load_layout
 from vkbd.model import constants as C
 from vkbd.paths import shipped_policy_dir
 from vkbd.policy.io import load_policy
@@ -55,8 +55,8 @@ def instrument(records: list) -> None:
     TypingBatch._end_episode = recording
 
 
-def measure(condition: str, phrases: list[str], hands: int, seed: int, policies: Path | None) -> None:
-    layout = default_layout()
+def measure(condition: str, phrases: list[str], hands: int, seed: int, policies: Path | None,
+            layout) -> None:
     policy = load_policy((policies / condition) if policies else shipped_policy_dir(condition), condition)
     jobs: dict = {RIGHT: [], LEFT: []}
     seeds: dict = {RIGHT: [], LEFT: []}
@@ -97,12 +97,14 @@ def main() -> None:
     p.add_argument("--hands", type=int, default=2)
     p.add_argument("--seed", type=int, default=13)
     p.add_argument("--condition", choices=("mid-air", "surface", "both"), default="both")
+    p.add_argument("--layout", type=Path, default=None, help="keyboard (default: the study keyboard)")
     args = p.parse_args()
-    phrases, _, _ = read_phrases(args.phrases, default_layout(), lowercase=True, skip_unsupported=True)
+    layout = load_layout(args.layout) if args.layout else default_layout()
+    phrases, _, _ = read_phrases(args.phrases, layout, lowercase=True, skip_unsupported=True)
     phrases = phrases[:args.limit]
     print(f"{len(phrases)} phrases of {args.phrases.name}, hands={args.hands}, seed {args.seed}")
     for condition in (("mid-air", "surface") if args.condition == "both" else (args.condition,)):
-        measure(condition, phrases, args.hands, args.seed, args.policies)
+        measure(condition, phrases, args.hands, args.seed, args.policies, layout)
 
 
 if __name__ == "__main__":

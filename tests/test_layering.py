@@ -35,7 +35,7 @@ def test_module_imports_without_heavy_libraries(module, absent):
 # all of them.
 FLOORS = [
     {"vkbd", "vkbd.errors", "vkbd.files", "vkbd.paths", "vkbd.tables", "vkbd.metrics", "vkbd.provenance",
-     "vkbd.cluster"},
+     "vkbd.cluster", "vkbd.intervals"},
     {"vkbd.layout"},
     {"vkbd.model"},
     {"vkbd.env", "vkbd.policy"},

@@ -340,4 +340,4 @@ def test_decoder_params_add_cer_corr(tmp_path, random_policy, cluster, vkbd):
         assert np.isclose(r.cer_corr, cer(r.stimulus, r.decoded if isinstance(r.decoded, str) else ""))
     s = pd.read_csv(out / "summary.csv")
     assert np.isclose(s[s.metric == "cer_corr_pct"]["mean"].iloc[0], 100 * df.cer_corr.mean())
-    assert "no recommendation: one grid point" in (out / "recommendation.txt").read_text()
+    assert (out / "recommendation.txt").read_text().startswith("no recommendation: ")  # 2 phrases, one point

@@ -122,11 +122,11 @@ def _policies(cfg: CompareConfig, conditions: list[str]) -> tuple[dict[str, Path
 
 def plan_compare(cfg: CompareConfig) -> Plan:
     from vkbd.layout import load_layout
-    from vkbd.simulate.options import check_hands_repeats
+    from vkbd.simulate.options import check_counts
 
     if cfg.condition not in CONDITIONS:
         raise VkbdError(f"--condition: unknown condition {cfg.condition!r}; use one of {', '.join(CONDITIONS)}")
-    check_hands_repeats(cfg.hands, cfg.repeats)
+    check_counts(cfg.hands, cfg.repeats, cfg.seed)
     if len(cfg.layouts) < 2:
         raise VkbdError("give at least two layouts to compare (A.json B.json [C.json …] PHRASES)")
     if cfg.shard_size < 1:

@@ -39,8 +39,8 @@ def run_compare_task(task: CompareTask) -> dict:
     t0 = time.monotonic()
     layout = Layout.model_validate(task.layout)
     cfg = SimConfig(condition=task.condition, hands=task.hands, seed=task.seed, workers=1)
-    # the chunk seed seeds no job here: every job has its own (seed, phrase, repeat, hand) generator
-    touches, phrases = simulate_chunk((layout, str(materialize_policy(task.policy)), cfg, list(task.items), task.seed))
+    # every job has its own (seed, phrase, repeat, hand) generator
+    touches, phrases = simulate_chunk((layout, str(materialize_policy(task.policy)), cfg, list(task.items)))
     return dict(task=task.task_id, condition=task.condition, keyboard=task.keyboard,
                 phrases=[{k: r[k] for k in PHRASE_COLUMNS} for r in phrases],
                 touches=[{k: t[k] for k in TOUCH_COLUMNS} for t in touches],

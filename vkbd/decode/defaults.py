@@ -2,14 +2,13 @@
 
 `defaults.json` beside this module holds the parameters and how they were obtained (the tuning run's
 summary: traces, their provenance, evaluations, seed). `bash benchmarks/evaluate_decoder.sh` with
-UPDATE_DEFAULTS=1 re-tunes and rewrites it through `python -m vkbd.decode.defaults BEST_JSON`, so the
+UPDATE_DEFAULTS=1 re-tunes and rewrites it through `python -m vkbd.decode.update_defaults BEST_JSON`, so the
 defaults follow retrained policies with one command.
 """
 
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 DEFAULTS_PATH = Path(__file__).resolve().parent / "defaults.json"
@@ -43,26 +42,3 @@ def _without_machine_paths(value):
     if isinstance(value, str) and value.startswith("/"):
         return Path(value).name
     return value
-
-
-def write_defaults(best_json: str | Path, note: str = "") -> dict:
-    """Make a `vkbd tune decoder` best.json the built-in defaults (validated, temp file then rename)."""
-    from vkbd.decode.decoder import DecoderParams
-    from vkbd.files import atomic_write, read_json
-
-    best = read_json(best_json, "tuning summary")
-    tuned = DecoderParams.load(best_json).model_dump()
-    params = dict(tuned, oov_logprob=calibrated_oov_logprob())
-    record = dict(params=params, tuned_params=tuned, oov_logprob_calibrated=OOV_NOTE,
-                  obtained_by="vkbd tune decoder (benchmarks/evaluate_decoder.sh)" + note,
-                  cer_corr_on_tuning_traces=best.get("cer_corr"), evaluations=best.get("evaluations"),
-                  seed=best.get("seed"), domain=best.get("domain", "paper"),
-                  made_from=_without_machine_paths(best.get("made_from")),
-                  eval=_without_machine_paths(best.get("eval")))
-    with atomic_write(DEFAULTS_PATH) as fh:
-        fh.write(json.dumps(record, indent=2) + "\n")
-    return params
-
-
-if __name__ == "__main__":
-    print(write_defaults(sys.argv[1], "".join(f"; {a}" for a in sys.argv[2:])))

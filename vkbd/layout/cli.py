@@ -52,11 +52,11 @@ def show(layout: Path = typer.Argument(..., help="layout JSON file"),
     """Draw the layout (key outlines and labels, axes in metres)."""
     from vkbd.layout.draw import image_formats, save_layout_figure
 
+    check_output(output, "-o", [layout])
     formats = image_formats()
     if output.suffix.lower().lstrip(".") not in formats:
         raise VkbdError(f"-o {output}: the figure's format is told by its name's ending; expected one of "
                         f"{', '.join('.' + f for f in sorted(formats))}")
-    check_output(output, "-o", [layout])
     save_layout_figure(load_reachable(layout), output)
     typer.echo(f"wrote {output}")
 
