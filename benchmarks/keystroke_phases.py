@@ -24,8 +24,8 @@ from vkbd.env.core import TypingBatch
 from vkbd.layout import default_layout
 from vkbd.paths import shipped_policy_dir
 from vkbd.policy.io import load_policy
-from vkbd.simulate.engine import job_seed, run_batches
-from vkbd.simulate.hands import LEFT, RIGHT, plan_jobs
+from vkbd.simulate.engine import phrase_jobs, run_batches
+from vkbd.simulate.hands import LEFT, RIGHT
 from vkbd.simulate.phrases import BUILTIN_PHRASES, read_phrases
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "phrases" / "mackenzie-soukoreff-500.txt"
@@ -86,12 +86,7 @@ def measure(condition: str, phrases: list[str], hands: int, seed: int, events: d
     """Phase durations (mean, median), the single-peak share and the mean peak speed of one condition."""
     lay = default_layout()
     policy = load_policy(policies / condition if policies else shipped_policy_dir(condition), condition)
-    jobs: dict = {RIGHT: [], LEFT: []}
-    seeds: dict = {RIGHT: [], LEFT: []}
-    for phrase_id, p in enumerate(phrases):
-        for hand, job in plan_jobs(lay, p, hands).jobs.items():
-            jobs[hand].append(job.keys)
-            seeds[hand].append(job_seed(seed, phrase_id, 0, hand))
+    jobs, seeds = phrase_jobs(lay, phrases, hands, seed)
     paths: dict = {}
     episodes = run_batches(lay, policy, jobs, seeds, paths=paths)
     by_job: dict = defaultdict(dict)

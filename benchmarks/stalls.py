@@ -23,8 +23,7 @@ from vkbd.layout import default_layout, load_layout
 from vkbd.model import constants as C
 from vkbd.paths import shipped_policy_dir
 from vkbd.policy.io import load_policy
-from vkbd.simulate.engine import job_seed, run_batches
-from vkbd.simulate.hands import LEFT, RIGHT, plan_jobs
+from vkbd.simulate.engine import phrase_jobs, run_batches
 from vkbd.simulate.phrases import BUILTIN_PHRASES, read_phrases
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "phrases" / "mackenzie-soukoreff-500.txt"
@@ -58,12 +57,7 @@ def instrument(records: list) -> None:
 def measure(condition: str, phrases: list[str], hands: int, seed: int, policies: Path | None,
             layout) -> None:
     policy = load_policy((policies / condition) if policies else shipped_policy_dir(condition), condition)
-    jobs: dict = {RIGHT: [], LEFT: []}
-    seeds: dict = {RIGHT: [], LEFT: []}
-    for phrase_id, p in enumerate(phrases):
-        for hand, job in plan_jobs(layout, p, hands).jobs.items():
-            jobs[hand].append(job.keys)
-            seeds[hand].append(job_seed(seed, phrase_id, 0, hand))
+    jobs, seeds = phrase_jobs(layout, phrases, hands, seed)
     records: list = []
     instrument(records)
     run_batches(layout, policy, jobs, seeds)

@@ -72,6 +72,17 @@ def job_seed(seed: int, phrase_id: int, repeat: int, hand: str) -> tuple[int, in
     return (seed, phrase_id, repeat, 0 if hand == RIGHT else 1)
 
 
+def phrase_jobs(layout: Layout, phrases: list[str], hands: int, seed: int) -> tuple[dict, dict]:
+    """(jobs, seeds) for `run_batches`: every phrase as one job per hand, each with its job seed (repeat 0)."""
+    jobs: dict[str, list[np.ndarray]] = {RIGHT: [], LEFT: []}
+    seeds: dict[str, list] = {RIGHT: [], LEFT: []}
+    for phrase_id, phrase in enumerate(phrases):
+        for hand, job in plan_jobs(layout, phrase, hands).jobs.items():
+            jobs[hand].append(job.keys)
+            seeds[hand].append(job_seed(seed, phrase_id, 0, hand))
+    return jobs, seeds
+
+
 def run_batches(layout: Layout, policy: LoadedPolicy, jobs: dict[str, list[np.ndarray]], seeds: dict[str, list],
                 paths: dict[str, list[list]] | None = None, count_misses: bool = False,
                 on_chars=None) -> dict[str, list[list[Episode]]]:
