@@ -176,7 +176,8 @@ def test_the_fast_path_types_exactly_what_the_full_press_check_does(condition, m
 def test_the_shipped_policies_type_as_before_the_press_and_noise_rework(condition, tmp_path, capsys, monkeypatch):
     """Same seed, same traces: the shipped policies on the default keyboard (the paper's press rule, their
     recorded noise) type the touches recorded with the code before presses moved to vkbd.env.press and
-    the noise gained its interval (tests/data: two phrases, seed 5)."""
+    the noise gained its interval (tests/data: two phrases, seed 5), on the MuJoCo release pinned in
+    constraints.txt (another release differs in the last digits, and a phrase diverges from there)."""
     import csv
     from pathlib import Path
 
