@@ -366,4 +366,8 @@ def test_ctrl_c_stops_simulate_within_two_seconds_and_says_what_was_kept(tmp_pat
     assert "Traceback" not in err and "interrupted after" in err and "nothing was written" in err, err
     assert re.search(r"interrupted after [1-9]\d* of 2040 characters", err), err  # progress ran inside the chunk
     assert (tmp_path / "t.csv").read_text() == "earlier traces" and not (tmp_path / "t-phrases.csv").exists()
-    assert not [k for k in kids if _alive(k)]
+    # the workers are killed before the parent exits; the resource tracker leaves once its pipe closes
+    t1 = time.monotonic()
+    while any(map(_alive, kids)) and time.monotonic() - t1 < 2.0:
+        time.sleep(0.05)
+    assert not [k for k in kids if _alive(k)], "children outlived an interrupted simulate by 2 s"
