@@ -31,7 +31,6 @@ from vkbd.simulate.hands import LEFT, RIGHT
 
 WIDTHS_MM = (15.0, 25.0, 35.0)
 DISTANCES_MM = (50.0, 100.0, 150.0, 200.0)
-CONTROL_DT_S = 0.02
 
 
 def tap(policy, layout, arms: int, taps: int, seed: int):
@@ -42,16 +41,17 @@ def tap(policy, layout, arms: int, taps: int, seed: int):
     episodes = run_batches(layout, policy, {RIGHT: [seq] * arms, LEFT: []}, seeds, paths=paths,
                            count_misses=True)[RIGHT]
     times, errors, n, peaks, single = [], 0, 0, [], []
+    dt = float(policy.metadata.get("control_dt_s", 0.02))  # the paths are sampled every control step
     for job, path in zip(episodes, paths[RIGHT]):
         p = np.array(path)
-        ends = np.cumsum([math.ceil(ep.duration_s / CONTROL_DT_S - 1e-9) for ep in job])
+        ends = np.cumsum([math.ceil(ep.duration_s / dt - 1e-9) for ep in job])
         for k, ep in enumerate(job[2:], start=2):  # the first two taps start from the ready pose
             n += 1
             if ep.key == seq[k] and job[k - 1].key == seq[k - 1]:
                 times.append(ep.duration_s * 1000)
                 seg = p[ends[k - 1]:ends[k]]
                 if len(seg) >= 2:
-                    speed = np.linalg.norm(np.diff(seg, axis=0), axis=1) / CONTROL_DT_S
+                    speed = np.linalg.norm(np.diff(seg, axis=0), axis=1) / dt
                     peaks.append(float(speed.max()))
                     single.append(single_peaked(speed))
             elif ep.key != seq[k]:

@@ -198,7 +198,7 @@ class TypingBatch:
         lo, hi = self.index.joint_range.T
         rng = self.rngs[i]
         spread = self.task.reset_spread > 0 and rng.random() < self.task.reset_spread
-        self.noise.reset(i)
+        self.noise.restart(i)
         for attempt in range(tries + 1):
             mujoco.mj_resetData(kb.model, d)
             self.excitation[i] = 0.0
@@ -234,7 +234,7 @@ class TypingBatch:
     def settle(self, i: int, physics_steps: int) -> None:
         """The motor state after only `physics_steps` of the period (a hit ended the episode there); the
         next movement starts with a fresh noise draw."""
-        self.noise.cut(i)
+        self.noise.restart(i)
         if not self.second_order:
             self.excitation[i] = self.activation[i] = self._instant_period[physics_steps - 1]
         else:

@@ -63,7 +63,7 @@ class HeldNoise:
     """Per-slot noise draws held over `hold` physics steps, across control periods.
 
     `period(i, rng, K)` gives the standard-normal pairs of the K physics steps of slot i's next control
-    period, shape (2, K, joints), drawing only what is due; a period cut short (`cut(i)`, a hit ended the
+    period, shape (2, K, joints), drawing only what is due; a period cut short (`restart(i)`: a hit ended the
     episode) makes the next movement start with a fresh draw. With hold = 1 it draws (2, K, joints) at
     once, and with hold = K once per period, as the two legacy noise models did.
     """
@@ -74,10 +74,8 @@ class HeldNoise:
         self.left = np.zeros(n, dtype=np.int64)  # physics steps the current draw still holds
         self._plans: dict[tuple[int, int], tuple[np.ndarray, int, int]] = {}
 
-    def reset(self, i: int) -> None:
-        self.left[i] = 0
-
-    def cut(self, i: int) -> None:
+    def restart(self, i: int) -> None:
+        """The next physics step draws afresh (a reset, or a hit that cut the control period short)."""
         self.left[i] = 0
 
     def _plan(self, left0: int, K: int) -> tuple[np.ndarray, int, int]:

@@ -68,14 +68,15 @@ class Keypad:
         """Is the fingertip at least LIFT_OFF_M above the keys, on the user's side?"""
         return float(d.site_xpos[self.index.fingertip_site] @ self.normal) > self.armed_above
 
+    def _arm_keyboard_pairs(self, d: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
+        """(the geom pairs of d's contacts, which of them join an arm geom to a keyboard geom)."""
+        geom = d.contact.geom[:d.ncon]
+        arm, kbg = self.index.geom_is_arm[geom], self.index.geom_is_keyboard[geom]
+        return geom, (arm[:, 0] & kbg[:, 1]) | (arm[:, 1] & kbg[:, 0])
+
     def touching(self, d: mujoco.MjData) -> bool:
         """Does any arm geom touch the keyboard (keys or surface)?"""
-        n = d.ncon
-        if n == 0:
-            return False
-        geom = d.contact.geom[:n]
-        arm, kbg = self.index.geom_is_arm[geom], self.index.geom_is_keyboard[geom]
-        return bool(((arm[:, 0] & kbg[:, 1]) | (arm[:, 1] & kbg[:, 0])).any())
+        return d.ncon > 0 and bool(self._arm_keyboard_pairs(d)[1].any())
 
     def ready(self, d: mujoco.MjData) -> bool:
         """Armed at a reset: clear of the keys, and touching nothing (a start in contact would swallow
@@ -137,13 +138,10 @@ class Keypad:
         return Press(key, self.to_keyboard_xy(point))
 
     def _deepest_key_contact(self, d: mujoco.MjData) -> tuple[int, np.ndarray | None]:
-        n = d.ncon
-        geom = d.contact.geom[:n]
-        arm, kbg = self.index.geom_is_arm[geom], self.index.geom_is_keyboard[geom]
-        pair = (arm[:, 0] & kbg[:, 1]) | (arm[:, 1] & kbg[:, 0])
+        geom, pair = self._arm_keyboard_pairs(d)
         keys = np.maximum(self.index.geom_key[geom[:, 0]], self.index.geom_key[geom[:, 1]])
         on_key = pair & (keys >= 0)
         if not on_key.any():
             return -1, None
-        j = int(np.argmin(np.where(on_key, d.contact.dist[:n], np.inf)))
+        j = int(np.argmin(np.where(on_key, d.contact.dist[:d.ncon], np.inf)))
         return int(keys[j]), d.contact.pos[j].copy()
