@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import pandas as pd
 from pydantic import BaseModel, ConfigDict, Field, field_validator
@@ -18,6 +18,9 @@ from vkbd.errors import VkbdError
 from vkbd.score import references as refs
 from vkbd.score.readers import Dataset, parse_map, read_dataset
 from vkbd.score.stats import BootstrapConfig, MetricScore, score_against_reference, score_against_users
+
+if TYPE_CHECKING:
+    from vkbd.score.figures import FigureInput
 
 
 NO_CONDITION = "(no condition)"
@@ -103,6 +106,25 @@ def _subset(ds: Dataset, cond: str) -> tuple[pd.DataFrame, pd.DataFrame | None, 
 
 def run_score(cfg: ScoreConfig, layout=None) -> ScoreResult:
     """Read both sides, pair them by condition, and compute the table (and the figures)."""
+    references, mapping = _check_options(cfg)
+    model, users, layout, layout_path = _read_inputs(cfg, mapping, layout)
+    warnings = list(model.warnings) + (list(users.warnings) if users else [])
+    pairs = _pair(cfg, model, users, references, warnings)
+    rows, fig_inputs = _score(cfg, pairs, model, users)
+    warnings += _row_warnings(rows) + _interval_warnings(rows)
+    figures = {}
+    if cfg.figures:
+        from vkbd.score.figures import build_figures
+
+        figures = build_figures(fig_inputs, layout)
+    warnings += _stall_warnings(model)
+    return _result(rows, warnings, figures, references, model, users, layout, layout_path)
+
+
+# ---- the steps of run_score, in order ------------------------------------------------------------
+
+def _check_options(cfg: ScoreConfig) -> tuple[list[refs.Reference], dict]:
+    """The options' combinations, before any file is read; the references they name and the --map."""
     if cfg.users is None and not cfg.references:
         raise VkbdError("give the user data to compare with: --users USERS.csv, or --reference NAME "
                         f"(built in: {', '.join(refs.REFERENCES)})")
@@ -113,9 +135,11 @@ def run_score(cfg: ScoreConfig, layout=None) -> ScoreResult:
     references = [refs.get_reference(n) for n in cfg.references]
     if len(references) > 1 and cfg.by != "condition":
         raise VkbdError("several --reference options need --by condition (each is matched to its condition)")
-    mapping = parse_map(cfg.mapping)
-    bcfg = BootstrapConfig(n_resamples=cfg.bootstrap, seed=cfg.seed)
+    return references, parse_map(cfg.mapping)
 
+
+def _read_inputs(cfg: ScoreConfig, mapping: dict, layout) -> tuple[Dataset, Dataset | None, object, Path | None]:
+    """The model traces (checked against their layout) and the user data; the layout and its file."""
     model = read_dataset(cfg.model_traces, "model")
     from vkbd.provenance import resolve_layout
 
@@ -127,107 +151,157 @@ def run_score(cfg: ScoreConfig, layout=None) -> ScoreResult:
     validate(model, layout)  # the layout's rule: the time and duration rules ran while reading
     users = (read_dataset(cfg.users, "users", mapping, form=cfg.users_format, condition=cfg.users_condition,
                           layout=layout) if cfg.users is not None else None)
-    warnings = list(model.warnings) + (list(users.warnings) if users else [])
+    return model, users, layout, layout_path
 
-    pairs: list[tuple[str, object]] = []  # (condition, users-or-reference)
-    if cfg.by == "condition":
-        if not model.has_condition:
-            raise VkbdError(f"{model.path}: --by condition, but the model traces have no condition column")
-        if users is not None:
-            if not users.has_condition:
-                raise VkbdError(f"{users.path}: --by condition, but the user data has no condition column"
-                                + (" (add one, or map one with --map condition=COLUMN)"))
-            ucond = set(users.conditions())
-            common = [c for c in model.conditions() if c in ucond]
-            if not common:
-                raise VkbdError(f"--by condition: no condition in common: model has "
-                                f"{', '.join(model.conditions())}; users have {', '.join(sorted(ucond))}")
-            for c in model.conditions():
-                if c not in ucond:
-                    warnings.append(f"condition {c!r}: no user data; not scored")
-            for c in sorted(ucond - set(model.conditions())):
-                warnings.append(f"condition {c!r}: user data but no model traces; not scored")
-            pairs = [(c, None) for c in common]
+
+Pair = tuple[str, "refs.Reference | None"]  # (model condition, its reference; None: scored against the users)
+
+
+def _pair(cfg: ScoreConfig, model: Dataset, users: Dataset | None, references: list[refs.Reference],
+          warnings: list[str]) -> list[Pair]:
+    """The conditions to score, each with what it is scored against; what is left unpaired goes to `warnings`."""
+    if cfg.by != "condition":
+        return [_single_pair(model, users, references, warnings)]
+    if not model.has_condition:
+        raise VkbdError(f"{model.path}: --by condition, but the model traces have no condition column")
+    if users is not None:
+        return _user_pairs(model, users, warnings)
+    return _reference_pairs(model, references, warnings)
+
+
+def _user_pairs(model: Dataset, users: Dataset, warnings: list[str]) -> list[Pair]:
+    if not users.has_condition:
+        raise VkbdError(f"{users.path}: --by condition, but the user data has no condition column"
+                        + (" (add one, or map one with --map condition=COLUMN)"))
+    ucond = set(users.conditions())
+    common = [c for c in model.conditions() if c in ucond]
+    if not common:
+        raise VkbdError(f"--by condition: no condition in common: model has "
+                        f"{', '.join(model.conditions())}; users have {', '.join(sorted(ucond))}")
+    for c in model.conditions():
+        if c not in ucond:
+            warnings.append(f"condition {c!r}: no user data; not scored")
+    for c in sorted(ucond - set(model.conditions())):
+        warnings.append(f"condition {c!r}: user data but no model traces; not scored")
+    return [(c, None) for c in common]
+
+
+def _reference_pairs(model: Dataset, references: list[refs.Reference], warnings: list[str]) -> list[Pair]:
+    pairs: list[Pair] = []
+    by_cond = {r.condition: r for r in references}
+    for c in model.conditions():
+        if c in by_cond:
+            pairs.append((c, by_cond[c]))
         else:
-            by_cond = {r.condition: r for r in references}
-            for c in model.conditions():
-                if c in by_cond:
-                    pairs.append((c, by_cond[c]))
-                else:
-                    warnings.append(f"condition {c!r}: no --reference for it; not scored")
-            for c, r in by_cond.items():
-                if c not in model.conditions():
-                    warnings.append(f"--reference {r.name}: the model traces have no {c!r} phrases; not used")
-            if not pairs:
-                raise VkbdError(f"--by condition: the model traces' conditions ({', '.join(model.conditions())}) "
-                                f"match none of the references' ({', '.join(r.condition for r in references)})")
-    else:
-        mcond = _single_condition(model)
-        if users is not None:
-            ucond = _single_condition(users)
-            if model.has_condition and users.has_condition and mcond != ucond:
-                warnings.append(f"comparing model condition {mcond!r} with user condition {ucond!r}")
-            if model.has_condition and not users.has_condition:
-                warnings.append(f"{users.path}: the user data has no condition (labelled '{NO_CONDITION}'); "
-                                f"comparing it with model condition {mcond!r} (name it with --users-condition)")
-            pairs = [(mcond, None)]
-        else:
-            r = references[0]
-            if model.has_condition and mcond != r.condition:
-                warnings.append(f"comparing model condition {mcond!r} with reference {r.name} ({r.condition})")
-            pairs = [(mcond, r)]
+            warnings.append(f"condition {c!r}: no --reference for it; not scored")
+    for c, r in by_cond.items():
+        if c not in model.conditions():
+            warnings.append(f"--reference {r.name}: the model traces have no {c!r} phrases; not used")
+    if not pairs:
+        raise VkbdError(f"--by condition: the model traces' conditions ({', '.join(model.conditions())}) "
+                        f"match none of the references' ({', '.join(r.condition for r in references)})")
+    return pairs
 
-    from vkbd.score.figures import FigureInput  # matplotlib is only imported at this point
 
+def _single_pair(model: Dataset, users: Dataset | None, references: list[refs.Reference],
+                 warnings: list[str]) -> Pair:
+    """Without --by: the model's one condition against the users' one, or against the one reference."""
+    mcond = _single_condition(model)
+    if users is None:
+        r = references[0]
+        if model.has_condition and mcond != r.condition:
+            warnings.append(f"comparing model condition {mcond!r} with reference {r.name} ({r.condition})")
+        return mcond, r
+    ucond = _single_condition(users)
+    if model.has_condition and users.has_condition and mcond != ucond:
+        warnings.append(f"comparing model condition {mcond!r} with user condition {ucond!r}")
+    if model.has_condition and not users.has_condition:
+        warnings.append(f"{users.path}: the user data has no condition (labelled '{NO_CONDITION}'); "
+                        f"comparing it with model condition {mcond!r} (name it with --users-condition)")
+    return mcond, None
+
+
+def _score(cfg: ScoreConfig, pairs: list[Pair], model: Dataset,
+           users: Dataset | None) -> tuple[list[MetricScore], list[FigureInput]]:
+    """The metric rows of every pair, and what the figures draw of each."""
+    bcfg = BootstrapConfig(n_resamples=cfg.bootstrap, seed=cfg.seed)
     rows: list[MetricScore] = []
     fig_inputs: list[FigureInput] = []
     for cond, ref in pairs:
-        mp, mt, mi = _subset(model, cond)
         if ref is None:
             ucond = cond if cfg.by == "condition" else users.phrases["condition"].iloc[0]
-            up, ut, ui = _subset(users, ucond)
-            urows = score_against_users(cond, mp, up, bcfg)
-            ulabel = "users" if ucond == cond else (f"users ({ucond})" if ucond else f"users {NO_CONDITION}")
-            for r in urows:
-                r.users_source = ulabel
-            rows += urows
-            fig_inputs.append(FigureInput(condition=cond, model_phrases=mp, users_phrases=up, users_label=ulabel,
-                                          model_intervals=mi, users_intervals=ui, model_touches=mt,
-                                          users_touches=ut))
+            new_rows, fig_input = _against_users(cond, model, ucond, users, bcfg)
         else:
-            rows += score_against_reference(cond, mp, ref, bcfg)
-            fig_inputs.append(FigureInput(
-                condition=cond, model_phrases=mp, users_phrases=None, users_label=ref.name,
-                reference_mean={k: m.mean for k, m in ref.metrics.items()},
-                reference_std={k: m.std for k, m in ref.metrics.items()},
-                model_intervals=mi, model_touches=mt))
+            new_rows, fig_input = _against_reference(cond, model, ref, bcfg)
+        rows += new_rows
+        fig_inputs.append(fig_input)
+    return rows, fig_inputs
+
+
+def _against_users(cond: str, model: Dataset, ucond: str, users: Dataset,
+                   bcfg: BootstrapConfig) -> tuple[list[MetricScore], FigureInput]:
+    """Model condition `cond` against the participants of user condition `ucond`."""
+    from vkbd.score.figures import FigureInput  # matplotlib is only imported at this point
+
+    mp, mt, mi = _subset(model, cond)
+    up, ut, ui = _subset(users, ucond)
+    label = "users" if ucond == cond else (f"users ({ucond})" if ucond else f"users {NO_CONDITION}")
+    rows = score_against_users(cond, mp, up, bcfg)
     for r in rows:
-        if r.note and not r.users_std_derived:
-            warnings.append(f"{r.condition or '(no condition)'} {r.label}: {r.note}")
+        r.users_source = label
+    return rows, FigureInput(condition=cond, model_phrases=mp, users_phrases=up, users_label=label,
+                             model_intervals=mi, users_intervals=ui, model_touches=mt, users_touches=ut)
+
+
+def _against_reference(cond: str, model: Dataset, ref: refs.Reference,
+                       bcfg: BootstrapConfig) -> tuple[list[MetricScore], FigureInput]:
+    """Model condition `cond` against a published reference: its means, and the stds derived from them."""
+    from vkbd.score.figures import FigureInput
+
+    mp, mt, mi = _subset(model, cond)
+    return score_against_reference(cond, mp, ref, bcfg), FigureInput(
+        condition=cond, model_phrases=mp, users_phrases=None, users_label=ref.name,
+        reference_mean={k: m.mean for k, m in ref.metrics.items()},
+        reference_std={k: m.std for k, m in ref.metrics.items()},
+        model_intervals=mi, model_touches=mt)
+
+
+def _row_warnings(rows: list[MetricScore]) -> list[str]:
+    return [f"{r.condition or '(no condition)'} {r.label}: {r.note}" for r in rows
+            if r.note and not r.users_std_derived]
+
+
+def _interval_warnings(rows: list[MetricScore]) -> list[str]:
+    """Per condition: intervals over too few model phrases to be quoted."""
     from vkbd.intervals import unreliable_note
 
+    warnings = []
     for cond in dict.fromkeys(r.condition for r in rows):
         note = unreliable_note(max(r.n_model_phrases for r in rows if r.condition == cond))
         if note:
             warnings.append(f"{cond or NO_CONDITION}: model {note}")
+    return warnings
 
-    figures = {}
-    if cfg.figures:
-        from vkbd.score.figures import build_figures
 
-        figures = build_figures(fig_inputs, layout)
+def _stall_warnings(model: Dataset) -> list[str]:
     n_stalled = int((model.phrases["timeouts"] > 0).sum()) if "timeouts" in model.phrases.columns else 0
-    if n_stalled:
-        warnings.append(f"{model.path}: {n_stalled} of {len(model.phrases)} model phrases stalled (characters "
-                        f"that got no touch within the time limit); their IKI is the time limit, not typing")
-    inputs = [_info(model)] + ([_info(users)] if users else [])
+    if not n_stalled:
+        return []
+    return [f"{model.path}: {n_stalled} of {len(model.phrases)} model phrases stalled (characters "
+            f"that got no touch within the time limit); their IKI is the time limit, not typing"]
+
+
+def _result(rows: list[MetricScore], warnings: list[str], figures: dict, references: list[refs.Reference],
+            model: Dataset, users: Dataset | None, layout, layout_path: Path | None) -> ScoreResult:
+    """Everything the reports write, with where it came from (the inputs' and the layout's hashes)."""
     from vkbd.files import sha256_of
     from vkbd.paths import default_layout_path
     from vkbd.provenance import command_line
 
     lay_file = Path(layout_path or default_layout_path())
-    return ScoreResult(rows=rows, inputs=inputs, warnings=warnings, figures=figures, references=references,
-                       command=command_line(), layout_file=str(lay_file.resolve()), layout_sha256=sha256_of(lay_file),
+    return ScoreResult(rows=rows, inputs=[_info(model)] + ([_info(users)] if users else []), warnings=warnings,
+                       figures=figures, references=references, command=command_line(),
+                       layout_file=str(lay_file.resolve()), layout_sha256=sha256_of(lay_file),
                        model_phrases=model.phrases, model_touches=model.touches, layout=layout)
 
 
