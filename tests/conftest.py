@@ -78,7 +78,7 @@ def export_untrained_policy(directory: Path, condition: str = "mid-air") -> Path
     from vkbd.policy.actor import Actor
     from vkbd.policy.io import save_policy
     from vkbd.train.metadata import policy_metadata
-    from vkbd.train.sac import TrainConfig
+    from vkbd.train.config import TrainConfig
 
     torch.manual_seed(0)
     cfg = TrainConfig(condition=condition)

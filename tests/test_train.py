@@ -15,7 +15,9 @@ from vkbd.policy.io import load_policy
 from vkbd.train import sac
 from vkbd.train.checkpoint import RunLock, checkpoint_dir, read_state
 from vkbd.train.cli import merge_resume
-from vkbd.train.sac import Run, TrainConfig
+from vkbd.train.config import TrainConfig
+from vkbd.train.sac import Run
+from vkbd.train.state import RunState, Snapshot, StageResult
 
 
 def small_config(tmp_path, name="run", **kw):
@@ -61,7 +63,7 @@ def test_interrupt_saves_a_checkpoint_and_resume_continues_exactly(tmp_path, mon
     assert saved_pos * cfg.n_envs == state["num_timesteps"] - cfg.n_envs
     run = Run(cfg, resume=True)
     chosen = run.execute()
-    assert run.state["stage_done"]["1"]["steps"] == 1600 and run.state["stage_done"]["2"]["steps"] == 800
+    assert run.state.stage_done["1"].steps == 1600 and run.state.stage_done["2"].steps == 800
     assert run.model.num_timesteps == 2400 and chosen.name in ("policy", "best-policy")
     log = (tmp_path / "run" / "log.csv").read_text().splitlines()
     assert log[0].startswith("wall_s,step,stage") and len(log) > 3
@@ -69,7 +71,7 @@ def test_interrupt_saves_a_checkpoint_and_resume_continues_exactly(tmp_path, mon
     longer = cfg.model_copy(update={"steps": {1: 1600, 2: 1200}})
     run = Run(longer, resume=True)
     run.execute()
-    assert run.state["stage_done"]["2"]["steps"] == 1200 and run.state["stage_done"]["1"]["steps"] == 1600
+    assert run.state.stage_done["2"].steps == 1200 and run.state.stage_done["1"].steps == 1600
     # --resume of a run with nothing left to train: one line, exit 2, before any work (no traceback)
     code, out = cli("train", "--resume", "--out", tmp_path / "run")
     assert code == 2 and "has finished training (stage 2: 1200 steps)" in out and "--steps N above 1200" in out, out
@@ -121,11 +123,38 @@ def test_resume_merge_keeps_the_runs_config_and_refuses_contradictions():
         merge_resume(saved, {"learning_rate": 1e-3})
 
 
+def test_a_state_json_loads_and_is_written_back_as_it_was():
+    """Checkpoints on disk resume: their state.json round-trips key for key, keys not yet set stay absent
+    and keys this version does not know are kept."""
+    saved = {"stage_index": 1, "stage_start": 3200,
+             "stage_done": {"1": {"steps": 1600, "tolerance_m": 0.3, "success_rate": 0.91, "converged": False,
+                                  "wall_s": 4.7, "run": "runs/a"},
+                            "2": {"steps": 800, "tolerance_m": 0.1, "success_rate": 0.375}},
+             "wall_s": 14.2, "curriculum": {"2": {"tolerance": 0.1, "last_change": 0, "outcomes": [True, False]}},
+             "config": TrainConfig(stages=[2], init_from="runs/a").model_dump(mode="json"), "init_from": "runs/a",
+             "stage_wall_start": 11.7, "best": {"score": [-0.1, 0.375], "steps": 800, "tolerance_m": 0.1,
+                                                 "success_rate": 0.375, "wall_s": 14.2},
+             "num_timesteps": 3200, "n_updates": 199, "note": "a key of another version"}
+    state = RunState.model_validate(json.loads(json.dumps(saved)))
+    assert state.to_json() == saved and list(state.to_json()) == list(saved)
+    assert state.stage_done["1"].run == "runs/a" and state.best.steps == 800 and state.stage(TrainConfig()) == 2
+    assert list(RunState.fresh(TrainConfig()).to_json()) == ["stage_index", "stage_start", "stage_done", "wall_s",
+                                                              "curriculum", "config", "stage_wall_start"]
+
+
+def test_one_order_ranks_the_snapshots_and_the_final_policy():
+    best = Snapshot.take(steps=500, tolerance_m=0.0, success_rate=0.9, wall_s=1.04)
+    assert best.score == [0.0, 0.9] and best.wall_s == 1.0
+    assert best.beats(StageResult(steps=800, tolerance_m=0.001, success_rate=1.0))  # the tolerance first
+    assert not best.beats(StageResult(steps=800, tolerance_m=0.0, success_rate=0.9 + 1e-9))  # a tie: not better
+    assert Snapshot.take(600, 0.0, 0.95, 2.0).beats(best) and not best.beats(best)
+
+
 def test_resume_without_flags_continues_the_run_as_configured(tmp_path, monkeypatch):
     cfg = _interrupted_run(tmp_path, monkeypatch, condition="surface")
     seen = {}
     monkeypatch.setattr("vkbd.train.cli._run", lambda c, resume: (seen.update(cfg=c, resume=resume),
-                                                                  ({"stage_done": {}}, tmp_path))[1])
+                                                                  (RunState.fresh(c), tmp_path))[1])
     code, out = cli("train", "--resume", "--out", tmp_path / "run")
     assert code == 0, out
     assert seen["resume"] and seen["cfg"].condition == "surface" and seen["cfg"].steps == cfg.steps
@@ -166,7 +195,7 @@ def test_a_kill_during_a_checkpoint_swap_leaves_a_resumable_run(tmp_path, monkey
     assert not (run_dir / "checkpoint.tmp").exists() and not (run_dir / "checkpoint.old").exists()
     run = Run(cfg, resume=True)
     run.execute()
-    assert run.state["stage_done"]["2"]["steps"] == 800
+    assert run.state.stage_done["2"].steps == 800
 
 
 @pytest.mark.parametrize("args, fragment", [
@@ -189,6 +218,8 @@ def test_a_kill_during_a_checkpoint_swap_leaves_a_resumable_run(tmp_path, monkey
     (("--reset-spread", "1.5"), "--reset-spread"),
     (("--noise-interval", "0"), "--noise-interval must be positive"),
     (("--batch-size", "0"), "--batch-size must be positive"),
+    (("--critic-warmup", "-1"), "--critic-warmup must be non-negative"),
+    (("--condition", "all", "--ent-coef", "0"), "--ent-coef must be positive"),
 ])
 def test_option_errors_are_one_line_and_exit_2(tmp_path, args, fragment):
     code, out = cli("train", "--out", tmp_path / "x", *args)
@@ -211,7 +242,7 @@ def test_export_never_replaces_a_policy_unless_forced(tmp_path, monkeypatch):
     src.mkdir()
     (src / "actor.safetensors").write_bytes(b"new")
     (src / "metadata.json").write_text("{}")
-    monkeypatch.setattr("vkbd.train.cli._run", lambda c, resume: ({"stage_done": {}}, src))
+    monkeypatch.setattr("vkbd.train.cli._run", lambda c, resume: (RunState.fresh(c), src))
     code, out = cli("train", "--out", tmp_path / "run", "--steps", "100", "--export", held, "--force")
     assert code == 0, out
     assert (held / "actor.safetensors").read_bytes() == b"new"
@@ -264,7 +295,7 @@ def test_stage2_from_the_stage1_checkpoint_of_another_run(tmp_path):
     cfg = small_config(tmp_path, "run2", stages=[2], init_from=str(tmp_path / "run"), condition="surface")
     run = Run(cfg, resume=False)
     run.execute()
-    assert run.state["stage_done"]["2"]["steps"] == 800 and run.state["init_from"] == str(tmp_path / "run")
+    assert run.state.stage_done["2"].steps == 800 and run.state.init_from == str(tmp_path / "run")
     meta = load_policy(tmp_path / "run2" / "policy", "surface").metadata
     assert meta["stages"]["1"]["run"] == str(tmp_path / "run") and meta["stages"]["1"]["steps"] == 1600
     best = load_policy(tmp_path / "run2" / "best-policy", "surface").metadata  # best-so-far snapshot
@@ -343,7 +374,7 @@ def test_the_pointing_lab_trains_and_exports_a_policy(tmp_path):
     state, chosen = sac.train(cfg)
     meta = json.loads((chosen / "metadata.json").read_text())
     assert meta["config"]["lab"] is True and meta["hidden"] == [32, 32]
-    assert state["stage_done"]["2"]["steps"] == 800
+    assert state.stage_done["2"].steps == 800
 
 
 def test_sb3_internals_are_touched_in_sb3_compat_only():

@@ -125,7 +125,8 @@ def train_command(
 
     from vkbd.paths import default_layout_path
     from vkbd.train.checkpoint import RunLock, has_checkpoint, read_state
-    from vkbd.train.sac import TrainConfig
+    from vkbd.train.config import TrainConfig
+    from vkbd.train.state import RunState
 
     run_dir = out or Path("runs") / (condition or "mid-air")
     noise = None
@@ -157,9 +158,8 @@ def train_command(
         if resume:
             if not has_checkpoint(run_dir):
                 raise VkbdError(f"--resume: no checkpoint in {run_dir}")
-            state = read_state(run_dir)
-            saved = state["config"]
-            saved.update(out=str(run_dir))
+            state = RunState.model_validate(read_state(run_dir))
+            saved = dict(state.config, out=str(run_dir))
             cfg = TrainConfig(**merge_resume(saved, overrides))
             _check_unfinished(run_dir, state, cfg)
         else:
@@ -171,19 +171,19 @@ def train_command(
         state, chosen = _run(cfg, resume)
     if export is not None:
         _copy_policy(chosen, export)
-    for s, done in state["stage_done"].items():
-        typer.echo(f"{cfg.condition} stage {s}: {done['steps']} steps, tolerance {done['tolerance_m'] * 1000:.1f} mm, "
-                   f"success {done['success_rate']:.1%}, {done.get('wall_s', 0):.0f} s")
+    for s, done in state.stage_done.items():
+        typer.echo(f"{cfg.condition} stage {s}: {done.steps} steps, tolerance {done.tolerance_m * 1000:.1f} mm, "
+                   f"success {done.success_rate:.1%}, {done.wall_s or 0:.0f} s")
     typer.echo(f"policy: {chosen}" + (f" (copied to {export})" if export else ""))
 
 
-def _check_unfinished(run_dir: Path, state: dict, cfg) -> None:
+def _check_unfinished(run_dir: Path, state, cfg) -> None:
     """--resume of a run that trained all its stages has nothing to do unless --steps asks for more."""
     last = str(cfg.stages[-1])
-    done = state["stage_done"].get(last)
-    if state["stage_index"] >= len(cfg.stages) and done and cfg.steps[int(last)] <= done["steps"]:
-        raise VkbdError(f"--resume: {run_dir} has finished training (stage {last}: {done['steps']} steps); its "
-                        f"policy is in {run_dir / 'policy'}; give --steps N above {done['steps']} to train "
+    done = state.stage_done.get(last)
+    if state.stage_index >= len(cfg.stages) and done and cfg.steps[int(last)] <= done.steps:
+        raise VkbdError(f"--resume: {run_dir} has finished training (stage {last}: {done.steps} steps); its "
+                        f"policy is in {run_dir / 'policy'}; give --steps N above {done.steps} to train "
                         f"its last stage further")
 
 

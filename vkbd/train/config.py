@@ -1,0 +1,71 @@
+"""What one training run is: `TrainConfig`, every hyper-parameter with its default and its checks.
+
+`vkbd train` states these defaults in its help and leaves the checks to this model, so the two cannot
+drift apart; the module loads no learning library, so the command line builds its help without one.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, PositiveInt
+
+from vkbd.env.core import ObsLayout, TaskConfig
+from vkbd.env.noise import MotorNoise
+from vkbd.model.arm import ArmConfig
+from vkbd.paths import default_layout_path
+
+# Key pitch and key size each 0.6-1.4 x the layout's, keys never larger than the pitch allows: 15 keyboards.
+SCALES = (0.6, 0.8, 1.0, 1.2, 1.4)
+TRAINING_KEYBOARDS = tuple((pitch, size) for pitch in SCALES for size in SCALES if size <= pitch)
+
+
+class TrainConfig(BaseModel):
+    """One training run: every hyper-parameter, the arm, the noise, the seed (recorded in the policy)."""
+
+    model_config = ConfigDict(extra="forbid")
+    condition: Literal["mid-air", "surface"] = "mid-air"
+    lab: bool = False  # train on the pointing lab (vkbd.env.pointing) on the layout's plane instead of typing
+    stages: list[Literal[1, 2]] = [1, 2]
+    steps: dict[int, PositiveInt] = {1: 400_000, 2: 1_200_000}  # env steps per stage (stage 1 stops at convergence)
+    layout: str = str(default_layout_path())
+    corpus: str | None = None  # stage-2 text; None: the built-in corpus
+    out: str = "runs/mid-air"
+    seed: int = 0
+    arm: ArmConfig = ArmConfig()
+    noise: MotorNoise | None = None  # None: the actuator's own (MotorNoise.for_actuator)
+    reward_step: float = -0.1
+    # share of phrases that start anywhere in the joint ranges, motors anywhere in theirs (docs/training.md)
+    reset_spread: float = Field(0.0, ge=0, le=1)
+    obs_layout: ObsLayout = "v2"
+    # keyboard geometry per phrase: (pitch, key size) scales of the layout (docs/training.md)
+    keyboard_scales: tuple[tuple[float, float], ...] = TRAINING_KEYBOARDS
+    curriculum_interval_steps: int = Field(5_000, gt=0)  # at most one tolerance step per this many env steps
+    n_envs: int = Field(16, gt=0)
+    gradient_steps: int = Field(2, gt=0)  # per vector step of n_envs env steps
+    batch_size: int = Field(256, gt=0)
+    learning_rate: float = Field(3e-4, gt=0)
+    gamma: float = Field(0.99, gt=0, lt=1)
+    tau: float = Field(0.005, gt=0, le=1)
+    buffer_size: int = Field(300_000, gt=0)
+    learning_starts: int = Field(5_000, ge=0)
+    # SB3's default initial entropy coefficient of 1.0 pays so much entropy per step that the agent avoids
+    # ending episodes; auto-tuned from here.
+    ent_coef_init: float = Field(0.1, gt=0)
+    # 128 x 128: as good in stage 1, 1.8x cheaper updates; stage 2 unproven (docs/decisions.md)
+    hidden: tuple[PositiveInt, PositiveInt] = (256, 256)
+    checkpoint_every_s: float = Field(300.0, gt=0)
+    log_every_steps: int = Field(5_000, gt=0)
+    torch_threads: int = Field(1, gt=0)
+    stop_stage1_at_floor: bool = True  # stage 1 "until convergence": stop once at the key radius and > 90 %
+    init_from: str | None = None  # --stage 2 only: the checkpoint of a run that trained stage 1
+    critic_warmup_steps: int = Field(20_000, ge=0)  # stage 2: actor frozen this many env steps
+    snapshot_window: int = Field(200, gt=0)  # episodes behind a best-policy snapshot's success rate
+
+    def noise_model(self) -> MotorNoise:
+        return self.noise or MotorNoise.for_actuator(self.arm.motor.actuator, control_dt_s=0.02)
+
+    def task(self, stage: int) -> TaskConfig:
+        return TaskConfig(stage=stage, noise=self.noise_model(), reward_step=self.reward_step,
+                          obs_layout=self.obs_layout, keyboard_scales=self.keyboard_scales,
+                          reset_spread=self.reset_spread, count_misses=self.lab)
