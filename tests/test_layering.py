@@ -18,6 +18,8 @@ LIGHT = [
     ("vkbd.env.core", ["torch", "stable_baselines3"]),
     ("vkbd.env", ["torch", "stable_baselines3"]),
     ("vkbd.model.actuator", ["mujoco", "torch"]),
+    # every `vkbd` command line builds the train command; TrainConfig (and the physics) load when it runs
+    ("vkbd.train.cli", ["mujoco", "torch", "stable_baselines3"]),
 ]
 
 

@@ -121,6 +121,8 @@ def test_resume_merge_keeps_the_runs_config_and_refuses_contradictions():
         merge_resume(saved, {"condition": "mid-air"})
     with pytest.raises(VkbdError, match="--learning-rate"):
         merge_resume(saved, {"learning_rate": 1e-3})
+    with pytest.raises(VkbdError, match="--ent-coef 0.2 contradicts"):  # the option, not the field's name
+        merge_resume(saved, {"ent_coef_init": 0.2})
 
 
 def test_a_state_json_loads_and_is_written_back_as_it_was():
@@ -148,6 +150,29 @@ def test_one_order_ranks_the_snapshots_and_the_final_policy():
     assert best.beats(StageResult(steps=800, tolerance_m=0.001, success_rate=1.0))  # the tolerance first
     assert not best.beats(StageResult(steps=800, tolerance_m=0.0, success_rate=0.9 + 1e-9))  # a tie: not better
     assert Snapshot.take(600, 0.0, 0.95, 2.0).beats(best) and not best.beats(best)
+
+
+def test_the_help_states_the_defaults_of_trainconfig(monkeypatch):
+    """A default changed in TrainConfig is the default `vkbd train --help` states."""
+    import click
+    import typer
+
+    import vkbd.train.config as config
+    from vkbd.cli import app
+
+    class Changed(config.TrainConfig):
+        n_envs: int = 7
+        learning_rate: float = 1e-3
+        hidden: tuple[int, int] = (64, 32)
+
+    monkeypatch.setattr(config, "TrainConfig", Changed)
+    command = typer.main.get_command(app).commands["train"]
+    ctx = click.Context(command, info_name="train")
+    command.format_help(ctx, ctx.make_formatter())
+    helps = {p.opts[0]: p.help for p in command.params}
+    assert "(default 7)" in helps["--n-envs"] and "(default 0.001)" in helps["--learning-rate"]
+    assert "(default 64,32)" in helps["--hidden"] and "in (0, 1) (default 0.99)" in helps["--gamma"]
+    assert "default: 400k stage 1" in helps["--steps"] and "{" not in "".join(h or "" for h in helps.values())
 
 
 def test_resume_without_flags_continues_the_run_as_configured(tmp_path, monkeypatch):
@@ -215,6 +240,7 @@ def test_a_kill_during_a_checkpoint_swap_leaves_a_resumable_run(tmp_path, monkey
     (("--resume",), "no checkpoint"),
     (("--hidden", "128"), "--hidden"),
     (("--hidden", "a,b"), "--hidden"),
+    (("--hidden", "0,128"), "--hidden must be positive"),
     (("--reset-spread", "1.5"), "--reset-spread"),
     (("--noise-interval", "0"), "--noise-interval must be positive"),
     (("--batch-size", "0"), "--batch-size must be positive"),

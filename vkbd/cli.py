@@ -43,7 +43,7 @@ app = typer.Typer(
 def _register() -> None:
     # Imported here so `vkbd --help` stays fast and each stage owns its own commands.
     from vkbd.layout.cli import layout_app
-    from vkbd.train.cli import train_command
+    from vkbd.train.cli import TrainCommand, train_command
     from vkbd.simulate.cli import simulate_command
     from vkbd.score.cli import score_command
     from vkbd.tune.cli import tune_app
@@ -53,7 +53,7 @@ def _register() -> None:
     from vkbd.compare.cli import compare_command
 
     app.add_typer(layout_app, name="layout", help="Validate, compile (to MJCF) and draw keyboard layouts.")
-    app.command("train", help="Train a typing policy (SAC, two-stage curriculum).")(train_command)
+    app.command("train", cls=TrainCommand, help="Train a typing policy (SAC, two-stage curriculum).")(train_command)
     app.command("simulate", help="Simulate typing phrases on a layout; write traces and metrics.")(simulate_command)
     app.command("score", help="Compare simulated typing with user data (z-scores).")(score_command)
     app.add_typer(tune_app, name="tune", help="Tune decoder parameters by Bayesian optimisation.")

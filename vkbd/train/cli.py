@@ -1,5 +1,11 @@
 """`vkbd train`: parse options into a TrainConfig and run it (vkbd.train.sac); `--condition all` trains both
-shipped conditions at once, one process and one core each."""
+shipped conditions at once, one process and one core each.
+
+The defaults the help states and the checks on the values are TrainConfig's own (vkbd.train.config); this
+module checks only what TrainConfig cannot know: an option's syntax, the options' combinations, the files.
+TrainConfig is imported only when the command runs or shows its help: it loads the physics, and every
+`vkbd` command line builds this one.
+"""
 
 from __future__ import annotations
 
@@ -8,13 +14,122 @@ import signal
 import subprocess
 import sys
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 import typer
+from pydantic import ValidationError
+from typer.core import TyperCommand
 
 from vkbd.errors import VkbdError
+from vkbd.train.state import RunState
+
+if TYPE_CHECKING:
+    from vkbd.train.config import TrainConfig
 
 ALL = "all"
+STAGES = {"1": [1], "2": [2], "all": [1, 2]}
+# The options named otherwise than the TrainConfig field they set (the rest: `--field-name`).
+FLAGS = {"stages": "--stage", "arm": "--motor", "noise.signal_sd": "--noise-signal",
+         "noise.constant_sd": "--noise-constant", "noise.interval_s": "--noise-interval",
+         "ent_coef_init": "--ent-coef", "critic_warmup_steps": "--critic-warmup", "torch_threads": "--threads",
+         "checkpoint_every_s": "--checkpoint-every"}
+_BOUND_ERRORS = ("greater_than", "greater_than_equal", "less_than", "less_than_equal")
+
+
+def flag(loc: tuple) -> str:
+    """The option that sets the TrainConfig field at `loc` (a pydantic error location)."""
+    for n in range(len(loc), 0, -1):
+        name = ".".join(map(str, loc[:n]))
+        if name in FLAGS:
+            return FLAGS[name]
+    return "--" + str(loc[0]).replace("_", "-")
+
+
+def defaults() -> TrainConfig:
+    from vkbd.train.config import TrainConfig
+
+    return TrainConfig()
+
+
+# ---- TrainConfig's checks, reported as the options the user typed -----------------------------
+
+def _bounds(field: str) -> dict:
+    """The bounds TrainConfig sets on `field`: {"gt": 0, "lt": 1} for (0, 1)."""
+    from vkbd.train.config import TrainConfig
+
+    return {k: getattr(m, k) for m in TrainConfig.model_fields[field].metadata
+            for k in ("gt", "ge", "lt", "le") if hasattr(m, k)}
+
+
+def _interval(b: dict) -> str:
+    low, high = b.get("gt", b.get("ge")), b.get("lt", b.get("le"))
+    return f"{'(' if 'gt' in b else '['}{low:g}, {high:g}{')' if 'lt' in b else ']'}"
+
+
+def _requirement(b: dict) -> str:
+    """Bounds in words: 'must be positive', 'must lie in (0, 1)'."""
+    low, high = b.get("gt", b.get("ge")), b.get("lt", b.get("le"))
+    if low is not None and high is not None:
+        return f"must lie in {_interval(b)}"
+    if low == 0:
+        return "must be positive" if "gt" in b else "must be non-negative"
+    if low is not None:
+        return f"must be {'above' if 'gt' in b else 'at least'} {low:g}"
+    return f"must be {'below' if 'lt' in b else 'at most'} {high:g}"
+
+
+def _problem(err: dict) -> str:
+    """One pydantic error on TrainConfig as the user reads it: the option, what it needs, what it got."""
+    loc = tuple(err["loc"])
+    if err["type"] in _BOUND_ERRORS:  # a field's own bounds, both sides; within a field, the one it broke
+        bounds = (_bounds(loc[0]) if len(loc) == 1 else {}) or err["ctx"]
+        return f"{flag(loc)} {_requirement(bounds)}, got {err['input']}"
+    msg = err["msg"].removeprefix("Value error, ")
+    return f"{flag(loc)}: {msg[:1].lower()}{msg[1:]}, got {err['input']!r}"
+
+
+def config_from_options(fields: dict) -> TrainConfig:
+    """TrainConfig with its own checks, each failure one line naming the option."""
+    from vkbd.train.config import TrainConfig
+
+    try:
+        return TrainConfig(**fields)
+    except ValidationError as exc:
+        raise VkbdError("\n".join(dict.fromkeys(_problem(e) for e in exc.errors()))) from None
+
+
+# ---- the help: TrainConfig's defaults, filled in when it is shown -----------------------------
+
+def _shown(value) -> str:
+    """A default as the help writes it: 256,256; 0.99; 3e-4."""
+    if isinstance(value, tuple):
+        return ",".join(map(str, value))
+    if isinstance(value, float) and 0 < abs(value) < 1e-3:
+        mantissa, exponent = f"{value:e}".split("e")
+        return f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)}"
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+def _count(n: int) -> str:
+    return f"{n / 1e6:g}M" if n >= 1_000_000 else f"{n / 1e3:g}k" if n >= 1000 else str(n)
+
+
+def help_values() -> dict[str, str]:
+    """What the {placeholders} of the options' help stand for: TrainConfig's defaults, its bounds on gamma."""
+    d = defaults()
+    return {**{name: _shown(value) for name, value in d}, "actuator": d.arm.motor.actuator,
+            "steps_1": _count(d.steps[1]), "steps_2": _count(d.steps[2]), "gamma_bounds": _interval(_bounds("gamma"))}
+
+
+class TrainCommand(TyperCommand):
+    """`vkbd train`: the {placeholders} in its options' help become TrainConfig's values as the help is shown."""
+
+    def format_help(self, ctx, formatter) -> None:
+        values = help_values()
+        for param in self.params:
+            if getattr(param, "help", None):
+                param.help = param.help.format_map(values)
+        super().format_help(ctx, formatter)
 
 
 def merge_resume(saved: dict, overrides: dict) -> dict:
@@ -31,77 +146,60 @@ def merge_resume(saved: dict, overrides: dict) -> dict:
             merged["steps"] = {str(k): v for k, v in value.items()}
             continue
         if saved.get(key) != value:
-            flag = "--" + key.replace("_", "-")
-            raise VkbdError(f"--resume: {flag} {value!r} contradicts the run's own setting {saved.get(key)!r} "
+            raise VkbdError(f"--resume: {flag((key,))} {value!r} contradicts the run's own setting {saved.get(key)!r} "
                             f"(config.json); resume without it, or train a new run in another --out")
     return merged
 
 
-def _positive(name: str, value, allow_zero: bool = False) -> None:
-    if value is not None and (value < 0 or (value == 0 and not allow_zero)):
-        raise VkbdError(f"{name} must be {'non-negative' if allow_zero else 'positive'}, got {value}")
-
-
 def train_command(
-    condition: Optional[str] = typer.Option(None, "--condition", help="mid-air | surface | all (both, in parallel, one core each); default mid-air"),
+    condition: Optional[str] = typer.Option(None, "--condition", help="mid-air | surface | all (both, in parallel, one core each); default {condition}"),
     stage: str = typer.Option("all", "--stage", help="1 | 2 | all"),
-    steps: Optional[int] = typer.Option(None, "--steps", help="env steps per stage (default: 400k stage 1, which stops at convergence, 1.2M stage 2)"),
+    steps: Optional[int] = typer.Option(None, "--steps", help="env steps per stage (default: {steps_1} stage 1, which stops at convergence, {steps_2} stage 2)"),
     layout: Optional[Path] = typer.Option(None, "--layout", help="layout JSON (default: the study keyboard)"),
     corpus: Optional[Path] = typer.Option(None, "--corpus", help="stage-2 text (default: built-in corpus)"),
     resume: bool = typer.Option(False, "--resume", help="continue the run in --out as it was configured"),
     out: Optional[Path] = typer.Option(None, "--out", help="run directory (default: runs/<condition>; with --condition all: OUT/<condition>)"),
     seed: Optional[int] = typer.Option(None, "--seed"),
-    motor: Optional[str] = typer.Option(None, "--motor", help="second-order (muscle-like activation, default) | instant (the paper's torque motors)"),
-    n_envs: Optional[int] = typer.Option(None, "--n-envs", help="arms stepped together in one process (default 16)"),
-    gradient_steps: Optional[int] = typer.Option(None, "--gradient-steps", help="SAC updates per vector step of n-envs env steps (default 2)"),
+    motor: Optional[str] = typer.Option(None, "--motor", help="second-order (muscle-like activation) | instant (the paper's torque motors); default {actuator}"),
+    n_envs: Optional[int] = typer.Option(None, "--n-envs", help="arms stepped together in one process (default {n_envs})"),
+    gradient_steps: Optional[int] = typer.Option(None, "--gradient-steps", help="SAC updates per vector step of n-envs env steps (default {gradient_steps})"),
     init_from: Optional[Path] = typer.Option(None, "--init-from", help="--stage 2: start from the checkpoint of a run that trained stage 1"),
-    checkpoint_every: Optional[float] = typer.Option(None, "--checkpoint-every", help="seconds between checkpoints (default 300)"),
-    threads: Optional[int] = typer.Option(None, "--threads", help="torch threads (default 1)"),
-    learning_rate: Optional[float] = typer.Option(None, "--learning-rate", help="Adam learning rate (default 3e-4)"),
-    gamma: Optional[float] = typer.Option(None, "--gamma", help="discount factor in (0, 1) (default 0.99)"),
+    checkpoint_every: Optional[float] = typer.Option(None, "--checkpoint-every", help="seconds between checkpoints (default {checkpoint_every_s})"),
+    threads: Optional[int] = typer.Option(None, "--threads", help="torch threads (default {torch_threads})"),
+    learning_rate: Optional[float] = typer.Option(None, "--learning-rate", help="Adam learning rate (default {learning_rate})"),
+    gamma: Optional[float] = typer.Option(None, "--gamma", help="discount factor in {gamma_bounds} (default {gamma})"),
     noise_signal: Optional[float] = typer.Option(None, "--noise-signal", help="sd of the signal-dependent motor noise (default: the motor model's)"),
     noise_constant: Optional[float] = typer.Option(None, "--noise-constant", help="sd of the constant motor noise (default: the motor model's)"),
     noise_interval: Optional[float] = typer.Option(None, "--noise-interval", help="seconds each motor-noise draw is held (default: the motor model's)"),
-    reset_spread: Optional[float] = typer.Option(None, "--reset-spread", help="share of phrases starting from a random posture and motor state (default 0)"),
-    hidden: Optional[str] = typer.Option(None, "--hidden", help="hidden layer widths of actor and critics, e.g. 128,128 (default 256,256)"),
-    batch_size: Optional[int] = typer.Option(None, "--batch-size", help="SAC minibatch size (default 256)"),
+    reset_spread: Optional[float] = typer.Option(None, "--reset-spread", help="share of phrases starting from a random posture and motor state (default {reset_spread})"),
+    hidden: Optional[str] = typer.Option(None, "--hidden", help="hidden layer widths of actor and critics, e.g. 128,128 (default {hidden})"),
+    batch_size: Optional[int] = typer.Option(None, "--batch-size", help="SAC minibatch size (default {batch_size})"),
     lab: bool = typer.Option(False, "--lab", help="train on the pointing lab (reciprocal taps between two round targets) instead of typing"),
-    reward_step: Optional[float] = typer.Option(None, "--reward-step", help="stage-2 reward paid every control step (default -0.1)"),
-    ent_coef: Optional[float] = typer.Option(None, "--ent-coef", help="initial entropy coefficient, auto-tuned from there (default 0.1)"),
-    critic_warmup: Optional[int] = typer.Option(None, "--critic-warmup", help="stage-2 env steps with the actor frozen while the critics learn (default 20000)"),
+    reward_step: Optional[float] = typer.Option(None, "--reward-step", help="stage-2 reward paid every control step (default {reward_step})"),
+    ent_coef: Optional[float] = typer.Option(None, "--ent-coef", help="initial entropy coefficient, auto-tuned from there (default {ent_coef_init})"),
+    critic_warmup: Optional[int] = typer.Option(None, "--critic-warmup", help="stage-2 env steps with the actor frozen while the critics learn (default {critic_warmup_steps})"),
     export: Optional[Path] = typer.Option(None, "--export", help="also copy the shipped policy here (with --condition all: EXPORT/<condition>)"),
     force: bool = typer.Option(False, "--force", help="let --export replace a policy already there"),
 ) -> None:
     """Train a typing policy from nothing; the policy lands in OUT/policy (actor.safetensors + metadata.json)."""
-    from vkbd.model.compile import check_condition
-
-    if condition is not None and condition != ALL:
-        check_condition(condition)
-    stages = {"1": [1], "2": [2], "all": [1, 2]}.get(stage)
+    default = defaults()
+    stages = STAGES.get(stage)
     if stages is None:
         raise VkbdError(f"--stage: expected 1, 2 or all, got {stage!r}")
-    if motor is not None and motor not in ("instant", "second-order"):
-        raise VkbdError(f"--motor: expected instant or second-order, got {motor!r}")
-    for name, value in (("--steps", steps), ("--n-envs", n_envs), ("--threads", threads),
-                        ("--gradient-steps", gradient_steps), ("--checkpoint-every", checkpoint_every),
-                        ("--learning-rate", learning_rate), ("--ent-coef", ent_coef),
-                        ("--noise-interval", noise_interval), ("--batch-size", batch_size)):
-        _positive(name, value)
-    for name, value in (("--noise-signal", noise_signal), ("--noise-constant", noise_constant),
-                        ("--critic-warmup", critic_warmup)):
-        _positive(name, value, allow_zero=True)
-    if reset_spread is not None and not 0 <= reset_spread <= 1:
-        raise VkbdError(f"--reset-spread must lie in [0, 1], got {reset_spread}")
-    widths = None
-    if hidden is not None:
-        try:
-            widths = [int(w) for w in hidden.split(",")]
-        except ValueError:
-            widths = []
-        if len(widths) != 2 or min(widths) <= 0:
-            raise VkbdError(f"--hidden: expected two positive widths such as 128,128, got {hidden!r}")
-    if gamma is not None and not 0 < gamma < 1:
-        raise VkbdError(f"--gamma must lie in (0, 1), got {gamma}")
+    options = {
+        "condition": None if condition == ALL else condition,
+        "stages": stages if stage != "all" or not resume else None,
+        "steps": {s: steps for s in (1, 2)} if steps is not None else None,
+        "layout": str(layout) if layout else None, "corpus": str(corpus) if corpus else None,
+        "seed": seed, "arm": _arm(default, motor),
+        "noise": _noise(default, motor, noise_signal, noise_constant, noise_interval),
+        "reward_step": reward_step, "n_envs": n_envs, "gradient_steps": gradient_steps,
+        "learning_rate": learning_rate, "gamma": gamma, "ent_coef_init": ent_coef,
+        "critic_warmup_steps": critic_warmup, "torch_threads": threads, "checkpoint_every_s": checkpoint_every,
+        "reset_spread": reset_spread, "hidden": _widths(hidden), "batch_size": batch_size, "lab": lab or None,
+    }
+    given = {k: v for k, v in options.items() if v is not None}
+    config_from_options(given)  # every value through TrainConfig's checks before anything is read or written
     if corpus is not None and not corpus.is_file():
         raise VkbdError(f"--corpus: {corpus}: file not found")
     if condition == ALL:
@@ -114,60 +212,15 @@ def train_command(
                 _check_export(export / cond, force)
         _train_all(out or Path("runs"), export)
         return
-    if stages == [2] and init_from is None and not resume:
-        raise VkbdError("--stage 2 needs --init-from DIR (a run that trained stage 1) or --resume")
-    if init_from is not None and not (init_from / "checkpoint" / "COMPLETE").is_file():
-        raise VkbdError(f"--init-from: {init_from} holds no complete training checkpoint")
-    if init_from is not None and stages != [2]:
-        raise VkbdError("--init-from goes with --stage 2 (it continues a run that trained stage 1)")
+    _check_start(stages, resume, init_from)
     if export is not None:
         _check_export(export, force)
 
-    from vkbd.paths import default_layout_path
-    from vkbd.train.checkpoint import RunLock, has_checkpoint, read_state
-    from vkbd.train.config import TrainConfig
-    from vkbd.train.state import RunState
+    from vkbd.train.checkpoint import RunLock
 
-    run_dir = out or Path("runs") / (condition or "mid-air")
-    noise = None
-    if noise_signal is not None or noise_constant is not None or noise_interval is not None:
-        from vkbd.env.noise import MotorNoise
-        from vkbd.model.actuator import MotorModel
-
-        base_noise = MotorNoise.for_actuator(motor or MotorModel().actuator)
-        noise = {"signal_sd": base_noise.signal_sd if noise_signal is None else noise_signal,
-                 "constant_sd": base_noise.constant_sd if noise_constant is None else noise_constant,
-                 "interval_s": base_noise.interval_s if noise_interval is None else noise_interval}
-    arm = None
-    if motor is not None:
-        from vkbd.model.arm import ArmConfig
-
-        arm = ArmConfig().model_dump(mode="json")
-        arm["motor"] = dict(arm["motor"], actuator=motor)
-    overrides = {
-        "condition": condition, "stages": stages if stage != "all" or not resume else None,
-        "steps": {s: steps for s in (1, 2)} if steps is not None else None,
-        "layout": str(layout) if layout else None, "corpus": str(corpus) if corpus else None,
-        "seed": seed, "arm": arm, "noise": noise, "reward_step": reward_step, "n_envs": n_envs,
-        "gradient_steps": gradient_steps, "learning_rate": learning_rate, "gamma": gamma,
-        "ent_coef_init": ent_coef, "critic_warmup_steps": critic_warmup, "torch_threads": threads,
-        "checkpoint_every_s": checkpoint_every, "reset_spread": reset_spread, "hidden": widths,
-        "batch_size": batch_size, "lab": lab or None,
-    }
+    run_dir = out or Path("runs") / (condition or default.condition)
     with RunLock(run_dir):
-        if resume:
-            if not has_checkpoint(run_dir):
-                raise VkbdError(f"--resume: no checkpoint in {run_dir}")
-            state = RunState.model_validate(read_state(run_dir))
-            saved = dict(state.config, out=str(run_dir))
-            cfg = TrainConfig(**merge_resume(saved, overrides))
-            _check_unfinished(run_dir, state, cfg)
-        else:
-            if has_checkpoint(run_dir):
-                raise VkbdError(f"{run_dir}: already holds a training run; use --resume to continue it or choose another --out")
-            fresh = {k: v for k, v in overrides.items() if v is not None}
-            fresh.setdefault("layout", str(default_layout_path()))
-            cfg = TrainConfig(out=str(run_dir), init_from=str(init_from) if init_from else None, **fresh)
+        cfg = _resumed_config(run_dir, given) if resume else _fresh_config(run_dir, given, init_from)
         state, chosen = _run(cfg, resume)
     if export is not None:
         _copy_policy(chosen, export)
@@ -177,7 +230,70 @@ def train_command(
     typer.echo(f"policy: {chosen}" + (f" (copied to {export})" if export else ""))
 
 
-def _check_unfinished(run_dir: Path, state, cfg) -> None:
+def _widths(hidden: str | None) -> list[int] | None:
+    """--hidden 128,128 -> [128, 128] (that they are positive is TrainConfig's check)."""
+    if hidden is None:
+        return None
+    try:
+        widths = [int(w) for w in hidden.split(",")]
+    except ValueError:
+        widths = []
+    if len(widths) != 2:
+        raise VkbdError(f"--hidden: expected two positive widths such as 128,128, got {hidden!r}")
+    return widths
+
+
+def _arm(default: TrainConfig, motor: str | None) -> dict | None:
+    """--motor: the default arm with that actuator."""
+    if motor is None:
+        return None
+    arm = default.arm.model_dump(mode="json")
+    return dict(arm, motor=dict(arm["motor"], actuator=motor))
+
+
+def _noise(default: TrainConfig, motor: str | None, signal_sd: float | None, constant_sd: float | None,
+           interval_s: float | None) -> dict | None:
+    """--noise-*: the values given, the motor's own noise for the others."""
+    from vkbd.env.noise import MotorNoise
+
+    given = {"signal_sd": signal_sd, "constant_sd": constant_sd, "interval_s": interval_s}
+    if all(v is None for v in given.values()):
+        return None
+    base = MotorNoise.for_actuator(motor or default.arm.motor.actuator).model_dump()
+    return {k: base[k] if v is None else v for k, v in given.items()}
+
+
+def _check_start(stages: list[int], resume: bool, init_from: Path | None) -> None:
+    """What a run must start from: stage 2 alone continues a run, a new one or one of stage 1."""
+    if stages == [2] and init_from is None and not resume:
+        raise VkbdError("--stage 2 needs --init-from DIR (a run that trained stage 1) or --resume")
+    if init_from is not None and not (init_from / "checkpoint" / "COMPLETE").is_file():
+        raise VkbdError(f"--init-from: {init_from} holds no complete training checkpoint")
+    if init_from is not None and stages != [2]:
+        raise VkbdError("--init-from goes with --stage 2 (it continues a run that trained stage 1)")
+
+
+def _resumed_config(run_dir: Path, given: dict) -> TrainConfig:
+    """The run's own config, with only what --resume lets change (`merge_resume`)."""
+    from vkbd.train.checkpoint import has_checkpoint, read_state
+
+    if not has_checkpoint(run_dir):
+        raise VkbdError(f"--resume: no checkpoint in {run_dir}")
+    state = RunState.model_validate(read_state(run_dir))
+    cfg = config_from_options(merge_resume(dict(state.config, out=str(run_dir)), given))
+    _check_unfinished(run_dir, state, cfg)
+    return cfg
+
+
+def _fresh_config(run_dir: Path, given: dict, init_from: Path | None) -> TrainConfig:
+    from vkbd.train.checkpoint import has_checkpoint
+
+    if has_checkpoint(run_dir):
+        raise VkbdError(f"{run_dir}: already holds a training run; use --resume to continue it or choose another --out")
+    return config_from_options(dict(given, out=str(run_dir), init_from=str(init_from) if init_from else None))
+
+
+def _check_unfinished(run_dir: Path, state: RunState, cfg: TrainConfig) -> None:
     """--resume of a run that trained all its stages has nothing to do unless --steps asks for more."""
     last = str(cfg.stages[-1])
     done = state.stage_done.get(last)
@@ -197,7 +313,7 @@ def _check_export(dst: Path, force: bool) -> None:
         raise VkbdError(f"--export {dst}: is a file, not a directory")
 
 
-def _run(cfg, resume: bool):
+def _run(cfg: TrainConfig, resume: bool) -> tuple[RunState, Path]:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from vkbd.train.sac import train
