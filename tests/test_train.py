@@ -223,6 +223,15 @@ def test_a_kill_during_a_checkpoint_swap_leaves_a_resumable_run(tmp_path, monkey
     assert run.state.stage_done["2"].steps == 800
 
 
+def test_spread_resets_only_in_the_stages_named():
+    from vkbd.train.config import TrainConfig
+
+    both = TrainConfig(reset_spread=0.5)
+    first = TrainConfig(reset_spread=0.5, reset_spread_stages=[1])
+    assert [both.task(s).reset_spread for s in (1, 2)] == [0.5, 0.5]
+    assert [first.task(s).reset_spread for s in (1, 2)] == [0.5, 0.0]
+
+
 @pytest.mark.parametrize("args, fragment", [
     (("--stage", "3"), "--stage"),
     (("--condition", "water"), "water"),
@@ -242,6 +251,7 @@ def test_a_kill_during_a_checkpoint_swap_leaves_a_resumable_run(tmp_path, monkey
     (("--hidden", "a,b"), "--hidden"),
     (("--hidden", "0,128"), "--hidden must be positive"),
     (("--reset-spread", "1.5"), "--reset-spread"),
+    (("--reset-spread-stages", "3"), "--reset-spread-stages"),
     (("--noise-interval", "0"), "--noise-interval must be positive"),
     (("--batch-size", "0"), "--batch-size must be positive"),
     (("--critic-warmup", "-1"), "--critic-warmup must be non-negative"),

@@ -151,6 +151,18 @@ def merge_resume(saved: dict, overrides: dict) -> dict:
     return merged
 
 
+def _stage_list(text: str | None) -> list[int] | None:
+    if text is None:
+        return None
+    try:
+        stages = sorted({int(part) for part in text.split(",")})
+    except ValueError:
+        stages = []
+    if not stages or any(s not in (1, 2) for s in stages):
+        raise VkbdError(f"--reset-spread-stages: expected 1, 2 or 1,2, got {text!r}")
+    return stages
+
+
 def train_command(
     condition: Optional[str] = typer.Option(None, "--condition", help="mid-air | surface | all (both, in parallel, one core each); default {condition}"),
     stage: str = typer.Option("all", "--stage", help="1 | 2 | all"),
@@ -172,6 +184,7 @@ def train_command(
     noise_constant: Optional[float] = typer.Option(None, "--noise-constant", help="sd of the constant motor noise (default: the motor model's)"),
     noise_interval: Optional[float] = typer.Option(None, "--noise-interval", help="seconds each motor-noise draw is held (default: the motor model's)"),
     reset_spread: Optional[float] = typer.Option(None, "--reset-spread", help="share of phrases starting from a random posture and motor state (default {reset_spread})"),
+    reset_spread_stages: Optional[str] = typer.Option(None, "--reset-spread-stages", help="the stages whose phrases may start spread: 1, 2 or 1,2 (default 1,2)"),
     hidden: Optional[str] = typer.Option(None, "--hidden", help="hidden layer widths of actor and critics, e.g. 128,128 (default {hidden})"),
     batch_size: Optional[int] = typer.Option(None, "--batch-size", help="SAC minibatch size (default {batch_size})"),
     lab: bool = typer.Option(False, "--lab", help="train on the pointing lab (reciprocal taps between two round targets) instead of typing"),
@@ -196,7 +209,7 @@ def train_command(
         "reward_step": reward_step, "n_envs": n_envs, "gradient_steps": gradient_steps,
         "learning_rate": learning_rate, "gamma": gamma, "ent_coef_init": ent_coef,
         "critic_warmup_steps": critic_warmup, "torch_threads": threads, "checkpoint_every_s": checkpoint_every,
-        "reset_spread": reset_spread, "hidden": _widths(hidden), "batch_size": batch_size, "lab": lab or None,
+        "reset_spread": reset_spread, "reset_spread_stages": _stage_list(reset_spread_stages), "hidden": _widths(hidden), "batch_size": batch_size, "lab": lab or None,
     }
     given = {k: v for k, v in options.items() if v is not None}
     config_from_options(given)  # every value through TrainConfig's checks before anything is read or written

@@ -37,6 +37,9 @@ class TrainConfig(BaseModel):
     reward_step: float = -0.1
     # share of phrases that start anywhere in the joint ranges, motors anywhere in theirs (docs/training.md)
     reset_spread: float = Field(0.0, ge=0, le=1)
+    # the stages whose phrases may start spread: stage 1's distance reward pays every step of the way
+    # back, stage 2's hit reward only once a key is hit (docs/decisions.md)
+    reset_spread_stages: list[Literal[1, 2]] = [1, 2]
     obs_layout: ObsLayout = "v2"
     # keyboard geometry per phrase: (pitch, key size) scales of the layout (docs/training.md)
     keyboard_scales: tuple[tuple[float, float], ...] = TRAINING_KEYBOARDS
@@ -68,4 +71,5 @@ class TrainConfig(BaseModel):
     def task(self, stage: int) -> TaskConfig:
         return TaskConfig(stage=stage, noise=self.noise_model(), reward_step=self.reward_step,
                           obs_layout=self.obs_layout, keyboard_scales=self.keyboard_scales,
-                          reset_spread=self.reset_spread, count_misses=self.lab)
+                          reset_spread=self.reset_spread if stage in self.reset_spread_stages else 0.0,
+                          count_misses=self.lab)
