@@ -3,7 +3,7 @@
 The same arm, motors, noise and press rule as typing (a press counts on the drawn target only, and a
 press outside both is a miss that ends the tap as an error: `TaskConfig.count_misses`), on keyboards of
 two targets of width W at distance D in one of four directions, so that a question about the motor model or the press rule is a short
-training run (`vkbd train --task pointing`) and a Fitts' law fit (`benchmarks/fitts.py`), not a typing
+training run (`vkbd train --lab`) and a Fitts' law fit (`benchmarks/fitts.py`), not a typing
 retrain. W and D lie inside the typing keyboards' range (keys 15-35 mm; key-to-key distances 25-250 mm).
 """
 
