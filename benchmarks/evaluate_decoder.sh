@@ -10,6 +10,7 @@
 #     traces, and the share of the best quarter the tuned set beats.
 # Needs ../shared (the MacKenzie & Soukoreff phrase set) for the tuning phrases only.
 # Usage: bash benchmarks/evaluate_decoder.sh [OUT_DIR] [N_TUNE] [ITER] [RANDOM]   (defaults: runs/evaldec 160 96 0)
+# WORKERS=N sets the tuning's worker processes (default 2, one per core).
 # The built-in defaults (vkbd/decode/defaults.json) are OUT_DIR/tune/best.json of this script:
 #   UPDATE_DEFAULTS=1 bash benchmarks/evaluate_decoder.sh ...   copies the tuned set there, with the
 #   out-of-lexicon log-probability calibrated to the default language model (vkbd/decode/defaults.py; written by vkbd/decode/update_defaults.py).
@@ -49,7 +50,7 @@ s, m = s[s.phrase_id.astype(int) < half], m[(m.phrase_id.astype(int) >= 80) & (m
 pd.concat([s, m]).to_csv(f"{out}/tune-both.csv", index=False)
 pd.concat([read("everyday-surface"), read("everyday-mid-air")]).to_csv(f"{out}/everyday-both.csv", index=False)
 PY
-$VKBD tune decoder "$OUT/tune-both.csv" --eval "$OUT/everyday-both.csv" --iterations "$ITER" --parallel 8 --workers 2 \
+$VKBD tune decoder "$OUT/tune-both.csv" --eval "$OUT/everyday-both.csv" --iterations "$ITER" --parallel 8 --workers "${WORKERS:-2}" \
   --baseline-random "$RANDOM_SETS" --seed 0 -o "$OUT/tune"
 if [ "${UPDATE_DEFAULTS:-0}" = 1 ]; then
   python -m vkbd.decode.update_defaults "$OUT/tune/best.json"
