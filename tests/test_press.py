@@ -177,7 +177,9 @@ def test_the_shipped_policies_type_as_before_the_press_and_noise_rework(conditio
     """Same seed, same traces: the shipped policies on the default keyboard (the paper's press rule, their
     recorded noise) type the touches recorded with the code before presses moved to vkbd.env.press and
     the noise gained its interval (tests/data: two phrases, seed 5), on the MuJoCo release pinned in
-    constraints.txt (another release differs in the last digits, and a phrase diverges from there)."""
+    constraints.txt. The same keys, in the same order, by the same hands; times and positions to rounding:
+    torch and numpy pick their SIMD kernels by CPU (AVX-512 or AVX2), so the last digits, and from there a
+    fraction of a millimetre, differ between machines (one machine repeats itself to the digit)."""
     import csv
     from pathlib import Path
 
@@ -193,4 +195,7 @@ def test_the_shipped_policies_type_as_before_the_press_and_noise_rework(conditio
     now = list(csv.DictReader(open(out)))
     assert len(now) == len(golden)
     for g, n in zip(golden, now):
-        assert [n[k] for k in g] == list(g.values())
+        assert [n[k] for k in ("phrase_id", "touch_index", "key", "intended", "hand")] == \
+            [g[k] for k in ("phrase_id", "touch_index", "key", "intended", "hand")]
+        assert abs(float(n["t_ms"]) - float(g["t_ms"])) <= 5.0  # measured across two CPUs: <= 1.7 ms
+        assert np.hypot(float(n["x_m"]) - float(g["x_m"]), float(n["y_m"]) - float(g["y_m"])) <= 1e-3  # <= 0.3 mm
