@@ -323,11 +323,12 @@ def _start_two_worker_simulation(tmp_path):
                              "-o", tmp_path / "t.csv", "--workers", "2", "--repeats", "40"], cwd=ROOT, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
     t0 = time.monotonic()
-    # two workers (and the resource tracker) exist, and the workers have imported torch and are typing
+    # two workers (and the resource tracker) exist, and the workers have imported torch and are typing:
+    # 6 CPU seconds each, since on a slow machine the imports alone take 3 (each worker types ~15 s)
     while time.monotonic() - t0 < 300:
         kids = _descendants(proc.pid)
         busy = sorted((_cpu_s(k) for k in kids), reverse=True)
-        if len(busy) >= 2 and busy[1] >= 3.0:
+        if len(busy) >= 2 and busy[1] >= 6.0:
             return proc, kids
         time.sleep(0.2)
     proc.kill()
