@@ -315,13 +315,20 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def _sigint_by_default() -> None:
+    """A child that inherits SIGINT ignored keeps it ignored (Python then installs no KeyboardInterrupt):
+    the simulation must start as a terminal's foreground job does, whatever this test process inherited."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start_two_worker_simulation(tmp_path):
     """`vkbd simulate --workers 2` in its own process group, once both workers are simulating."""
     phrases = tmp_path / "p.txt"
     phrases.write_text("the cat sat on a warm mat\nplease call me after lunch\n")
     proc = subprocess.Popen([sys.executable, "-m", "vkbd", "simulate", ROOT / "layouts/dudley2019-hex.json", phrases,
                              "-o", tmp_path / "t.csv", "--workers", "2", "--repeats", "40"], cwd=ROOT, text=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+                            preexec_fn=_sigint_by_default)
     t0 = time.monotonic()
     # two workers (and the resource tracker) exist, and the workers have imported torch and are typing:
     # 6 CPU seconds each, since on a slow machine the imports alone take 3 (each worker types ~15 s)
