@@ -102,7 +102,7 @@ def config_from_options(fields: dict) -> TrainConfig:
 
 def _shown(value) -> str:
     """A default as the help writes it: 256,256; 0.99; 3e-4."""
-    if isinstance(value, tuple):
+    if isinstance(value, (tuple, list)):
         return ",".join(map(str, value))
     if isinstance(value, float) and 0 < abs(value) < 1e-3:
         mantissa, exponent = f"{value:e}".split("e")
@@ -152,15 +152,13 @@ def merge_resume(saved: dict, overrides: dict) -> dict:
 
 
 def _stage_list(text: str | None) -> list[int] | None:
+    """--reset-spread-stages 1,2 -> [1, 2] (which stages exist is TrainConfig's check)."""
     if text is None:
         return None
     try:
-        stages = sorted({int(part) for part in text.split(",")})
+        return sorted({int(part) for part in text.split(",")})
     except ValueError:
-        stages = []
-    if not stages or any(s not in (1, 2) for s in stages):
-        raise VkbdError(f"--reset-spread-stages: expected 1, 2 or 1,2, got {text!r}")
-    return stages
+        raise VkbdError(f"--reset-spread-stages: expected 1, 2 or 1,2, got {text!r}") from None
 
 
 def train_command(
@@ -184,7 +182,7 @@ def train_command(
     noise_constant: Optional[float] = typer.Option(None, "--noise-constant", help="sd of the constant motor noise (default: the motor model's)"),
     noise_interval: Optional[float] = typer.Option(None, "--noise-interval", help="seconds each motor-noise draw is held (default: the motor model's)"),
     reset_spread: Optional[float] = typer.Option(None, "--reset-spread", help="share of phrases starting from a random posture and motor state (default {reset_spread})"),
-    reset_spread_stages: Optional[str] = typer.Option(None, "--reset-spread-stages", help="the stages whose phrases may start spread: 1, 2 or 1,2 (default 1,2)"),
+    reset_spread_stages: Optional[str] = typer.Option(None, "--reset-spread-stages", help="the stages whose phrases may start spread: 1, 2 or 1,2 (default {reset_spread_stages})"),
     hidden: Optional[str] = typer.Option(None, "--hidden", help="hidden layer widths of actor and critics, e.g. 128,128 (default {hidden})"),
     batch_size: Optional[int] = typer.Option(None, "--batch-size", help="SAC minibatch size (default {batch_size})"),
     lab: bool = typer.Option(False, "--lab", help="train on the pointing lab (reciprocal taps between two round targets) instead of typing"),
