@@ -4,8 +4,8 @@
 
 Runs DIR/mid-air and DIR/surface (default: the shipped policies) on the same phrases (lower-cased, the
 MacKenzie & Soukoreff set when ../shared has it) and, for each character that timed out, records at the
-moment of the timeout: armed (may a press register), fingertip height above the keys, whether any arm
-body touches the keyboard, joints within 2 degrees of a limit, activations beyond 0.95 of the peak, the
+moment of the timeout: armed (may a press register), fingertip height above the keys, which arm bodies
+touch the keyboard, joints within 2 degrees of a limit, activations beyond 0.95 of the peak, the
 fingertip's distance to the target, and the key typed before. Prints one summary per condition; the
 last line per condition is `stalled_chars=... stalled_phrases=...`.
 """
@@ -30,6 +30,16 @@ SHARED = Path(__file__).resolve().parents[2] / "shared" / "phrases" / "mackenzie
 LIMIT_MARGIN_RAD = np.radians(2.0)
 
 
+def touching_bodies(model, d, keypad) -> tuple[str, ...]:
+    """The arm bodies in contact with the keyboard (keys or surface), by name."""
+    if d.ncon == 0:
+        return ()
+    geom, pairs = keypad._arm_keyboard_pairs(d)
+    arm = keypad.index.geom_is_arm
+    names = {model.body(int(model.geom_bodyid[g])).name for a, b in geom[pairs] for g in (a, b) if arm[g]}
+    return tuple(sorted(names))
+
+
 def instrument(records: list) -> None:
     """Record the arm's state whenever an episode ends without a press."""
     original = TypingBatch._end_episode
@@ -44,7 +54,7 @@ def instrument(records: list) -> None:
             records.append(dict(
                 batch=id(self), serial=s.serial, pos=s.pos, armed=bool(s.armed),
                 height_mm=1000 * (float(tip @ kb.keypad.normal) - kb.keypad.touch_at),
-                touching=kb.keypad.touching(d),
+                touching=kb.keypad.touching(d), touching_bodies=touching_bodies(kb.model, d, kb.keypad),
                 at_limit=int(np.sum((q - lo < LIMIT_MARGIN_RAD) | (hi - q < LIMIT_MARGIN_RAD))),
                 saturated=int(np.sum(np.abs(self.activation[i]) > 0.95)),
                 distance_mm=1000 * float(np.linalg.norm(kb.reach_pos[self.target(i)] - tip)),
@@ -78,6 +88,9 @@ def measure(condition: str, phrases: list[str], hands: int, seed: int, policies:
             k = (r["batch"], r["serial"])
             if k not in first or r["pos"] < first[k]["pos"]:
                 first[k] = r
+        bodies = Counter(b for r in records for b in r["touching_bodies"])
+        print("   arm bodies touching the keyboard (share of stalled characters): " + (", ".join(
+            f"{b} {n / len(records):.0%}" for b, n in bodies.most_common(6)) or "none"))
         prev = Counter(r["previous"] for r in first.values())
         print("   key before the first stall of a job: " + ", ".join(f"{k} {v}" for k, v in prev.most_common(6)))
     print(f"stalled_chars={len(records)}/{n_chars} stalled_jobs={len(stalled_jobs)}/{n_jobs}")
