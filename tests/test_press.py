@@ -199,3 +199,52 @@ def test_the_shipped_policies_type_as_before_the_press_and_noise_rework(conditio
             [g[k] for k in ("phrase_id", "touch_index", "key", "intended", "hand")]
         assert abs(float(n["t_ms"]) - float(g["t_ms"])) <= 5.0  # measured across two CPUs: <= 1.7 ms
         assert np.hypot(float(n["x_m"]) - float(g["x_m"]), float(n["y_m"]) - float(g["y_m"])) <= 1e-3  # <= 0.3 mm
+
+
+def _scripted(b, monkeypatch, points):
+    """Each control step puts the fingertip at the next point (keyboard frame) and reads the press there."""
+    path = iter(points)
+    monkeypatch.setattr(b, "_physics", lambda i, action, dt: (_place(b, next(path)), False))
+
+
+def _phrase(b, lay, labels):
+    b.state[0].sequence = np.array([[k.label for k in lay.keys].index(c) for c in labels])
+    b.state[0].pos, b.state[0].steps = 0, 0
+
+
+@pytest.mark.parametrize("end", ["press", "release"])
+def test_a_keystroke_episode_ends_at_the_press_or_at_its_release(end, monkeypatch):
+    task = QUIET.model_copy(update={"keystroke_ends_at_release": end == "release"})
+    b, lay = _batch(VR, task=task)
+    _phrase(b, lay, "ghj")
+    g, h = lay.key("g"), lay.key("h")
+    _scripted(b, monkeypatch, [[g.x, g.y, 0.03], [g.x, g.y, 0.002], [h.x, h.y, -0.02], [h.x, h.y, 0.008],
+                               [h.x, h.y, 0.03]])
+    step = lambda: b.step(np.zeros((1, 7)))  # noqa: E731
+    r, term, _, _, _ = step()
+    assert r[0] == pytest.approx(-0.1) and not term[0]
+    r, term, _, info, hits = step()  # the press on g: paid, and h is the target from here on
+    assert len(hits) == 1 and hits[0].correct and r[0] == pytest.approx(9.9)
+    assert lay.keys[b.target(0)].label == "h"
+    if end == "press":
+        assert term[0] and info[0]["episode_success"]
+        return
+    assert not term[0]
+    for _ in range(2):  # behind the plane, then 3 mm above it: not released yet, each step costs time
+        r, term, _, _, _ = step()
+        assert r[0] == pytest.approx(-0.1) and not term[0] and not b.state[0].armed
+    r, term, _, info, _ = step()  # clear of the keys: released, the episode of the press on g ends
+    assert term[0] and r[0] == pytest.approx(-0.1) and info[0]["episode_success"]
+    assert b.state[0].armed and lay.keys[b.target(0)].label == "h" and b.state[0].steps == 0
+
+
+def test_a_hand_that_does_not_release_within_the_time_limit_fails_its_keystroke(monkeypatch):
+    b, lay = _batch(VR, task=QUIET.model_copy(update={"keystroke_ends_at_release": True}))
+    _phrase(b, lay, "gh")
+    g = lay.key("g")
+    n = b.max_steps
+    _scripted(b, monkeypatch, [[g.x, g.y, 0.002]] + [[g.x, g.y, -0.02]] * n)
+    results = [b.step(np.zeros((1, 7))) for _ in range(n)]
+    assert not any(t[0] for _, t, _, _, _ in results[:-1])
+    r, term, trunc, info, _ = results[-1]
+    assert term[0] and not trunc[0] and r[0] == pytest.approx(-1.1) and not info[0]["episode_success"]

@@ -232,6 +232,13 @@ def test_spread_resets_only_in_the_stages_named():
     assert [first.task(s).reset_spread for s in (1, 2)] == [0.5, 0.0]
 
 
+def test_keystroke_end_reaches_the_task():
+    from vkbd.train.config import TrainConfig
+
+    assert not TrainConfig().task(2).keystroke_ends_at_release  # the paper's episodes, the shipped policies'
+    assert TrainConfig(keystroke_end="release").task(2).keystroke_ends_at_release
+
+
 @pytest.mark.parametrize("args, fragment", [
     (("--stage", "3"), "--stage"),
     (("--condition", "water"), "water"),
@@ -252,6 +259,7 @@ def test_spread_resets_only_in_the_stages_named():
     (("--hidden", "0,128"), "--hidden must be positive"),
     (("--reset-spread", "1.5"), "--reset-spread"),
     (("--reset-spread-stages", "3"), "--reset-spread-stages"),
+    (("--keystroke-end", "relase"), "--keystroke-end: input should be 'press' or 'release'"),
     (("--noise-interval", "0"), "--noise-interval must be positive"),
     (("--batch-size", "0"), "--batch-size must be positive"),
     (("--critic-warmup", "-1"), "--critic-warmup must be non-negative"),

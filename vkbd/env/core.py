@@ -57,6 +57,10 @@ class TaskConfig(BaseModel):
     reset_spread: float = Field(0.0, ge=0, le=1, description=(
         "share of phrases that start from a posture drawn uniformly over the joint ranges with motor "
         "states drawn over their range (training: the agent learns to recover from anywhere)"))
+    keystroke_ends_at_release: bool = Field(False, description=(
+        "stage 2: the episode that pays for a press goes on until the fingertip is armed again (the key's "
+        "release), the next target already shown, so what the arm does after a press costs time in the "
+        "episode that made it; False: the press ends the episode (the paper)"))
     obs_layout: ObsLayout = "v2"
     # Keyboard geometries drawn per phrase, as (pitch scale, key size scale) pairs relative to the layout:
     # key centres scale by the first, key outlines by the second. ((1, 1),): the layout as it is.
@@ -111,6 +115,8 @@ class _EnvState:
     finished: bool = False  # no more phrases (simulation)
     serial: int = -1  # how many phrases this batch had begun before this one (which job a slot types)
     keyboard: int = 0  # index into TypingBatch.keyboards
+    releasing: bool = False  # keystroke_ends_at_release: pressed, the episode waits for the release
+    pressed_correct: bool = False  # ... and whether that press was correct
     extra: dict = field(default_factory=dict)
 
     @property
@@ -262,6 +268,7 @@ class TypingBatch:
         if job.seed is not None:
             self.rngs[i] = np.random.default_rng(job.seed)
         s.sequence, s.pos, s.steps, s.finished = np.asarray(job.keys), 0, 0, False
+        s.releasing = False
         s.serial, self.phrases_begun = self.phrases_begun, self.phrases_begun + 1
         if len(self.keyboards) > 1:
             k = int(self.rngs[i].integers(len(self.keyboards)))
@@ -328,15 +335,33 @@ class TypingBatch:
                 hits.append(hit)
                 infos[i]["hit"] = hit
             timed_out = s.steps >= self.max_steps
-            out = self.task_rules.outcome(self.fingertip(i), self.keyboard_of(i).reach_pos[self.target(i)],
-                                          self.tolerance(i), hit, timed_out)
+            if s.releasing:
+                out = self.task_rules.release_outcome(s.armed, s.pressed_correct, timed_out)
+            else:
+                out = self.task_rules.outcome(self.fingertip(i), self.keyboard_of(i).reach_pos[self.target(i)],
+                                              self.tolerance(i), hit, timed_out)
             reward[i] = out.reward
             infos[i].update(out.terms)
-            if out.done or timed_out:
+            if hit is not None and self._waits_for_release(i):
+                self._pressed(i, hit, infos[i])
+            elif out.done or timed_out:
                 terminated[i] = out.done or out.terminal_timeout
                 truncated[i] = not terminated[i]
                 self._end_episode(i, out, hit, infos[i])
         return reward, terminated, truncated, infos, hits
+
+    def _waits_for_release(self, i: int) -> bool:
+        """keystroke_ends_at_release: does this press's episode go on until the release? (Not at a phrase's
+        last character: the arm is reset there.)"""
+        s = self.state[i]
+        return self.task.keystroke_ends_at_release and self.task.stage == 2 and s.pos + 1 < len(s.sequence)
+
+    def _pressed(self, i: int, hit: Hit, info: dict) -> None:
+        """The press is paid and the next character becomes the target; the episode goes on."""
+        s = self.state[i]
+        info["phrase_serial"], info["char_pos"] = s.serial, s.pos
+        s.releasing, s.pressed_correct = True, hit.correct
+        s.pos += 1
 
     def _physics(self, i: int, action: np.ndarray, dt: float) -> tuple[Hit | None, bool]:
         """Step slot i through one control period; stage 2 stops at the first hit. (hit, unstable)."""
@@ -357,6 +382,9 @@ class TypingBatch:
             elif d.ncon == 0 and s.armed:  # the paper's rule: nothing touches, nothing to re-arm
                 continue
             h = self.register_contacts(i, (s.steps * self.substeps + sub + 1) * dt)
+            if s.releasing and s.armed:  # released: that ends the episode of the last press
+                self.settle(i, sub + 1)
+                break
             if h is not None and hit is None:
                 hit = h
                 if self.task.stage == 2:
@@ -371,10 +399,13 @@ class TypingBatch:
         info["episode_success"] = out.success
         info["episode_steps"] = s.steps
         info["terminal_observation"] = self.observe(i)  # before the target moves on
-        info["phrase_serial"], info["char_pos"] = s.serial, s.pos
         info["episode_s"] = hit.t_s if hit is not None else s.steps * self.task.control_dt_s
-        s.pos += 1
         s.steps = 0
+        if s.releasing:  # released (or out of time): the target moved on at the press
+            s.releasing = False
+            return
+        info["phrase_serial"], info["char_pos"] = s.serial, s.pos
+        s.pos += 1
         if s.pos >= len(s.sequence):
             info["phrase_done"] = True
             self.begin_phrase(i)

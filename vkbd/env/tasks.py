@@ -46,7 +46,8 @@ class ReachTask:
 
 
 class HitTask:
-    """Stage 2, the paper's hit-based reward: the first key contact after a lift-off ends the episode.
+    """Stage 2, the paper's hit-based reward: the first key contact after a lift-off ends the episode (or,
+    with `keystroke_ends_at_release`, the release that follows it: `release_outcome`).
 
     reward_step every step; reward_correct for a hit whose key centre lies within the tolerance of the
     target's centre, reward_wrong for any other hit and for no hit within the time limit. The time limit
@@ -70,3 +71,10 @@ class HitTask:
         return Outcome(self.reward_step + r_hit, {"reward_step": self.reward_step, "reward_hit": r_hit},
                        done=hit is not None, success=hit is not None and hit.correct,
                        terminal_timeout=hit is None and timed_out)
+
+    def release_outcome(self, armed: bool, pressed_correct: bool, timed_out: bool) -> Outcome:
+        """After a press whose episode runs until the release: reward_step until the fingertip is armed
+        again; a hand that is not within the time limit is a wrong outcome, as a missing press is."""
+        r_hit = self.reward_wrong if timed_out and not armed else 0.0
+        return Outcome(self.reward_step + r_hit, {"reward_step": self.reward_step, "reward_hit": r_hit},
+                       done=armed, success=armed and pressed_correct, terminal_timeout=timed_out and not armed)
