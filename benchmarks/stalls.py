@@ -6,7 +6,8 @@ Runs DIR/mid-air and DIR/surface (default: the shipped policies) on the same phr
 MacKenzie & Soukoreff set when ../shared has it) and, for each character that timed out, records at the
 moment of the timeout: armed (may a press register), fingertip height above the keys, which arm bodies
 touch the keyboard, joints within 2 degrees of a limit, activations beyond 0.95 of the peak, the
-fingertip's distance to the target, and the key typed before. Prints one summary per condition; the
+fingertip's distance to the target, and the key typed before; and, for every press, how far the fingertip
+goes past the key plane in the 200 ms after it. Prints one summary per condition; the
 last line per condition is `stalled_chars=... stalled_phrases=...`.
 """
 
@@ -19,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from vkbd.env.core import TypingBatch
+from vkbd.env.press import LIFT_OFF_M
 from vkbd.layout import default_layout, load_layout
 from vkbd.model import constants as C
 from vkbd.paths import shipped_policy_dir
@@ -38,6 +40,42 @@ def touching_bodies(model, d, keypad) -> tuple[str, ...]:
     arm = keypad.index.geom_is_arm
     names = {model.body(int(model.geom_bodyid[g])).name for a, b in geom[pairs] for g in (a, b) if arm[g]}
     return tuple(sorted(names))
+
+
+AFTER_PRESS_STEPS = 10  # control steps (200 ms) after a press in which its overshoot is measured
+
+
+def instrument_heights(after_press: list, stall_peaks: list) -> None:
+    """Record the fingertip's height above the keys every control step: its lowest point in the
+    AFTER_PRESS_STEPS after each press (how far a press overshoots the key plane), and its highest point
+    during each character that timed out."""
+    original = TypingBatch.step
+
+    def stepping(self, actions, active=None):
+        out = original(self, actions, active)
+        track = self.__dict__.setdefault("_heights", {})
+        pressed = {h.env for h in out[4]}
+        for i, s in enumerate(self.state):
+            if s.finished or s.sequence is None:
+                continue
+            kp = self.keyboards[s.keyboard].keypad
+            h = 1000 * (float(self.fingertip(i) @ kp.normal) - kp.touch_at)
+            low, left, peak = track.get(i, (np.inf, 0, -np.inf))
+            if left:
+                low, left = min(low, h), left - 1
+                if not left:
+                    after_press.append(low)
+            if i in pressed:
+                low, left, peak = np.inf, AFTER_PRESS_STEPS, -np.inf
+            peak = max(peak, h)
+            if out[1][i] and "hit" not in out[3][i]:  # a character that timed out
+                stall_peaks.append(peak)
+            if out[1][i] or out[2][i]:
+                peak = -np.inf
+            track[i] = (low, left, peak)
+        return out
+
+    TypingBatch.step = stepping
 
 
 def instrument(records: list) -> None:
@@ -69,7 +107,10 @@ def measure(condition: str, phrases: list[str], hands: int, seed: int, policies:
     policy = load_policy((policies / condition) if policies else shipped_policy_dir(condition), condition)
     jobs, seeds = phrase_jobs(layout, phrases, hands, seed)
     records: list = []
+    after_press: list = []
+    stall_peaks: list = []
     instrument(records)
+    instrument_heights(after_press, stall_peaks)
     run_batches(layout, policy, jobs, seeds)
     n_chars = sum(len(j) for js in jobs.values() for j in js)
     n_jobs = sum(len(js) for js in jobs.values())
@@ -91,8 +132,13 @@ def measure(condition: str, phrases: list[str], hands: int, seed: int, policies:
         bodies = Counter(b for r in records for b in r["touching_bodies"])
         print("   arm bodies touching the keyboard (share of stalled characters): " + (", ".join(
             f"{b} {n / len(records):.0%}" for b, n in bodies.most_common(6)) or "none"))
+        print(f"   highest fingertip during a timed-out character: {np.median(stall_peaks):.0f} mm (median; "
+              f"armed again above {1000 * LIFT_OFF_M:.0f} mm)")
         prev = Counter(r["previous"] for r in first.values())
         print("   key before the first stall of a job: " + ", ".join(f"{k} {v}" for k, v in prev.most_common(6)))
+    low = np.asarray(after_press)
+    print(f"   lowest fingertip in the {AFTER_PRESS_STEPS * 20} ms after a press: {np.median(low):.0f} mm median, "
+          f"{np.percentile(low, 10):.0f} mm at the deepest tenth (height above the keys; {len(low)} presses)")
     print(f"stalled_chars={len(records)}/{n_chars} stalled_jobs={len(stalled_jobs)}/{n_jobs}")
 
 
