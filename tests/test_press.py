@@ -212,9 +212,9 @@ def _phrase(b, lay, labels):
     b.state[0].pos, b.state[0].steps = 0, 0
 
 
-@pytest.mark.parametrize("end", ["press", "release"])
+@pytest.mark.parametrize("end", ["press", "release", "phrase"])
 def test_a_keystroke_episode_ends_at_the_press_or_at_its_release(end, monkeypatch):
-    task = QUIET.model_copy(update={"keystroke_ends_at_release": end == "release"})
+    task = QUIET.model_copy(update={"episode_end": end})
     b, lay = _batch(VR, task=task)
     _phrase(b, lay, "ghj")
     g, h = lay.key("g"), lay.key("h")
@@ -229,6 +229,9 @@ def test_a_keystroke_episode_ends_at_the_press_or_at_its_release(end, monkeypatc
     if end == "press":
         assert term[0] and info[0]["episode_success"]
         return
+    if end == "phrase":  # the press is not terminal: the next character follows in the same episode
+        assert not term[0] and info[0]["episode_success"] and b.state[0].steps == 0
+        return
     assert not term[0]
     for _ in range(2):  # behind the plane, then 3 mm above it: not released yet, each step costs time
         r, term, _, _, _ = step()
@@ -239,7 +242,7 @@ def test_a_keystroke_episode_ends_at_the_press_or_at_its_release(end, monkeypatc
 
 
 def test_a_hand_that_does_not_release_within_the_time_limit_fails_its_keystroke(monkeypatch):
-    b, lay = _batch(VR, task=QUIET.model_copy(update={"keystroke_ends_at_release": True}))
+    b, lay = _batch(VR, task=QUIET.model_copy(update={"episode_end": "release"}))
     _phrase(b, lay, "gh")
     g = lay.key("g")
     n = b.max_steps
@@ -248,3 +251,12 @@ def test_a_hand_that_does_not_release_within_the_time_limit_fails_its_keystroke(
     assert not any(t[0] for _, t, _, _, _ in results[:-1])
     r, term, trunc, info, _ = results[-1]
     assert term[0] and not trunc[0] and r[0] == pytest.approx(-1.1) and not info[0]["episode_success"]
+
+
+def test_a_phrase_episode_ends_at_its_last_press(monkeypatch):
+    b, lay = _batch(VR, task=QUIET.model_copy(update={"episode_end": "phrase"}))
+    _phrase(b, lay, "gh")
+    g, h = lay.key("g"), lay.key("h")
+    _scripted(b, monkeypatch, [[g.x, g.y, 0.002], [h.x, h.y, 0.03], [h.x, h.y, 0.002]])
+    ends = [bool(b.step(np.zeros((1, 7)))[1][0]) for _ in range(3)]
+    assert ends == [False, False, True]

@@ -232,11 +232,21 @@ def test_spread_resets_only_in_the_stages_named():
     assert [first.task(s).reset_spread for s in (1, 2)] == [0.5, 0.0]
 
 
-def test_keystroke_end_reaches_the_task():
+def test_episode_end_reaches_the_task():
     from vkbd.train.config import TrainConfig
 
-    assert not TrainConfig().task(2).keystroke_ends_at_release  # the paper's episodes, the shipped policies'
-    assert TrainConfig(keystroke_end="release").task(2).keystroke_ends_at_release
+    assert TrainConfig().task(2).episode_end == "press"  # the paper's episodes, the shipped policies'
+    assert TrainConfig(episode_end="phrase").task(2).episode_end == "phrase"
+
+
+def test_the_critics_bound_is_the_largest_return_of_the_episode():
+    from vkbd.train.config import TrainConfig
+    from vkbd.train.sac import value_bound
+
+    assert value_bound(TrainConfig().task(2), 0.99) == 10.0  # one press per episode
+    assert value_bound(TrainConfig(episode_end="release").task(2), 0.99) == 10.0
+    assert value_bound(TrainConfig(episode_end="phrase").task(2), 0.99) == pytest.approx(1000.0)
+    assert value_bound(TrainConfig(episode_end="phrase").task(1), 0.99) == 1.0  # stage 1 reaches end episodes
 
 
 @pytest.mark.parametrize("args, fragment", [
@@ -259,7 +269,7 @@ def test_keystroke_end_reaches_the_task():
     (("--hidden", "0,128"), "--hidden must be positive"),
     (("--reset-spread", "1.5"), "--reset-spread"),
     (("--reset-spread-stages", "3"), "--reset-spread-stages"),
-    (("--keystroke-end", "relase"), "--keystroke-end: input should be 'press' or 'release'"),
+    (("--episode-end", "relase"), "--episode-end: input should be 'press', 'release' or 'phrase'"),
     (("--noise-interval", "0"), "--noise-interval must be positive"),
     (("--batch-size", "0"), "--batch-size must be positive"),
     (("--critic-warmup", "-1"), "--critic-warmup must be non-negative"),

@@ -57,10 +57,11 @@ class TaskConfig(BaseModel):
     reset_spread: float = Field(0.0, ge=0, le=1, description=(
         "share of phrases that start from a posture drawn uniformly over the joint ranges with motor "
         "states drawn over their range (training: the agent learns to recover from anywhere)"))
-    keystroke_ends_at_release: bool = Field(False, description=(
-        "stage 2: the episode that pays for a press goes on until the fingertip is armed again (the key's "
-        "release), the next target already shown, so what the arm does after a press costs time in the "
-        "episode that made it; False: the press ends the episode (the paper)"))
+    episode_end: Literal["press", "release", "phrase"] = Field("press", description=(
+        "stage 2, training: what ends an episode. press: each press (the paper); release: the fingertip "
+        "armed again after a press, the next target already shown, so what the arm does after a press "
+        "costs time in the episode that made it; phrase: a press within a phrase is not terminal, so the "
+        "value of what follows a press (the next characters) reaches back to it"))
     obs_layout: ObsLayout = "v2"
     # Keyboard geometries drawn per phrase, as (pitch scale, key size scale) pairs relative to the layout:
     # key centres scale by the first, key outlines by the second. ((1, 1),): the layout as it is.
@@ -115,7 +116,7 @@ class _EnvState:
     finished: bool = False  # no more phrases (simulation)
     serial: int = -1  # how many phrases this batch had begun before this one (which job a slot types)
     keyboard: int = 0  # index into TypingBatch.keyboards
-    releasing: bool = False  # keystroke_ends_at_release: pressed, the episode waits for the release
+    releasing: bool = False  # episode_end release: pressed, the episode waits for the release
     pressed_correct: bool = False  # ... and whether that press was correct
     extra: dict = field(default_factory=dict)
 
@@ -345,16 +346,22 @@ class TypingBatch:
             if hit is not None and self._waits_for_release(i):
                 self._pressed(i, hit, infos[i])
             elif out.done or timed_out:
-                terminated[i] = out.done or out.terminal_timeout
-                truncated[i] = not terminated[i]
+                # episode_end phrase: a press within the phrase moves on to the next target, not terminal
+                goes_on = out.done and hit is not None and self.task.episode_end == "phrase" and self._within_phrase(i)
+                terminated[i] = not goes_on and (out.done or out.terminal_timeout)
+                truncated[i] = not goes_on and not terminated[i]
                 self._end_episode(i, out, hit, infos[i])
         return reward, terminated, truncated, infos, hits
 
     def _waits_for_release(self, i: int) -> bool:
-        """keystroke_ends_at_release: does this press's episode go on until the release? (Not at a phrase's
+        """episode_end release: does this press's episode go on until the release? (Not at a phrase's
         last character: the arm is reset there.)"""
+        return self.task.episode_end == "release" and self._within_phrase(i)
+
+    def _within_phrase(self, i: int) -> bool:
+        """Stage 2: is the target not the phrase's last character?"""
         s = self.state[i]
-        return self.task.keystroke_ends_at_release and self.task.stage == 2 and s.pos + 1 < len(s.sequence)
+        return self.task.stage == 2 and s.pos + 1 < len(s.sequence)
 
     def _pressed(self, i: int, hit: Hit, info: dict) -> None:
         """The press is paid and the next character becomes the target; the episode goes on."""

@@ -47,7 +47,7 @@ class ReachTask:
 
 class HitTask:
     """Stage 2, the paper's hit-based reward: the first key contact after a lift-off ends the episode (or,
-    with `keystroke_ends_at_release`, the release that follows it: `release_outcome`).
+    with `episode_end` release, the release that follows it: `release_outcome`).
 
     reward_step every step; reward_correct for a hit whose key centre lies within the tolerance of the
     target's centre, reward_wrong for any other hit and for no hit within the time limit. The time limit

@@ -32,8 +32,9 @@ the target's centre, `reward_wrong` for any other hit or for no hit within the e
 ## Termination
 Stage 1: the fingertip enters the sphere (terminated) or 3 s pass (truncated).
 Stage 2: the first key hit or 3 s without one (both terminated; the latter counts as wrong). With
-`keystroke_ends_at_release` the hit is paid and the next character becomes the target, but the episode
-ends only when the fingertip is armed again (or, not released within 3 s, as wrong).
+`episode_end` release the hit is paid and the next character becomes the target, but the episode
+ends only when the fingertip is armed again (or, not released within 3 s, as wrong); with `phrase` a press
+within a phrase is not terminal (the next character follows in the same episode).
 An episode is one character; the arm is reset only when the phrase is finished. A terminated or truncated
 step returns the terminal observation; the next target appears from the following reset or step.
 

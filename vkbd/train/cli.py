@@ -183,7 +183,7 @@ def train_command(
     noise_interval: Optional[float] = typer.Option(None, "--noise-interval", help="seconds each motor-noise draw is held (default: the motor model's)"),
     reset_spread: Optional[float] = typer.Option(None, "--reset-spread", help="share of phrases starting from a random posture and motor state (default {reset_spread})"),
     reset_spread_stages: Optional[str] = typer.Option(None, "--reset-spread-stages", help="the stages whose phrases may start spread: 1, 2 or 1,2 (default {reset_spread_stages})"),
-    keystroke_end: Optional[str] = typer.Option(None, "--keystroke-end", help="stage 2: the episode that pays for a press ends at the press (the paper) or at its release, the fingertip armed again (default {keystroke_end})"),
+    episode_end: Optional[str] = typer.Option(None, "--episode-end", help="stage 2: what ends an episode: press (the paper), release (the fingertip armed again after a press) or phrase (a press within a phrase is not terminal); default {episode_end}"),
     hidden: Optional[str] = typer.Option(None, "--hidden", help="hidden layer widths of actor and critics, e.g. 128,128 (default {hidden})"),
     batch_size: Optional[int] = typer.Option(None, "--batch-size", help="SAC minibatch size (default {batch_size})"),
     lab: bool = typer.Option(False, "--lab", help="train on the pointing lab (reciprocal taps between two round targets) instead of typing"),
@@ -208,7 +208,7 @@ def train_command(
         "reward_step": reward_step, "n_envs": n_envs, "gradient_steps": gradient_steps,
         "learning_rate": learning_rate, "gamma": gamma, "ent_coef_init": ent_coef,
         "critic_warmup_steps": critic_warmup, "torch_threads": threads, "checkpoint_every_s": checkpoint_every,
-        "reset_spread": reset_spread, "reset_spread_stages": _stage_list(reset_spread_stages), "keystroke_end": keystroke_end, "hidden": _widths(hidden), "batch_size": batch_size, "lab": lab or None,
+        "reset_spread": reset_spread, "reset_spread_stages": _stage_list(reset_spread_stages), "episode_end": episode_end, "hidden": _widths(hidden), "batch_size": batch_size, "lab": lab or None,
     }
     given = {k: v for k, v in options.items() if v is not None}
     config_from_options(given)  # every value through TrainConfig's checks before anything is read or written

@@ -40,9 +40,8 @@ class TrainConfig(BaseModel):
     # the stages whose phrases may start spread: stage 1's distance reward pays every step of the way
     # back, stage 2's hit reward only once a key is hit (docs/decisions.md)
     reset_spread_stages: list[Literal[1, 2]] = [1, 2]
-    # stage 2: the episode that pays for a press ends at the press (the paper) or once the fingertip is
-    # armed again, so that where the arm goes after a press costs time (docs/decisions.md)
-    keystroke_end: Literal["press", "release"] = "press"
+    # stage 2: what ends an episode: a press (the paper), its release, or the phrase (docs/decisions.md)
+    episode_end: Literal["press", "release", "phrase"] = "press"
     obs_layout: ObsLayout = "v2"
     # keyboard geometry per phrase: (pitch, key size) scales of the layout (docs/training.md)
     keyboard_scales: tuple[tuple[float, float], ...] = TRAINING_KEYBOARDS
@@ -75,4 +74,4 @@ class TrainConfig(BaseModel):
         return TaskConfig(stage=stage, noise=self.noise_model(), reward_step=self.reward_step,
                           obs_layout=self.obs_layout, keyboard_scales=self.keyboard_scales,
                           reset_spread=self.reset_spread if stage in self.reset_spread_stages else 0.0,
-                          count_misses=self.lab, keystroke_ends_at_release=self.keystroke_end == "release")
+                          count_misses=self.lab, episode_end=self.episode_end)

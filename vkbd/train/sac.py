@@ -28,7 +28,7 @@ import torch
 from stable_baselines3 import SAC
 from stable_baselines3.common.callbacks import BaseCallback
 
-from vkbd.env.core import TypingBatch
+from vkbd.env.core import TaskConfig, TypingBatch
 from vkbd.env.curriculum import Curriculum
 from vkbd.env.typing_env import make_batch, make_curriculum, make_pointing_batch
 from vkbd.errors import VkbdError
@@ -100,6 +100,13 @@ def stage_batch(cfg: TrainConfig, layout: Layout, stage: int, saved_curriculum: 
     if lab:
         return make_pointing_batch(layout, cfg.condition, cfg.n_envs, task, curriculum, seed=seed, arm=cfg.arm)
     return make_batch(layout, cfg.condition, cfg.n_envs, task, cfg.corpus, curriculum, seed=seed, arm=cfg.arm)
+
+
+def value_bound(task: TaskConfig, gamma: float) -> float:
+    """The largest return from any state: one episode's largest reward, or, when an episode runs through a
+    phrase's presses (`episode_end` phrase), that reward earned at every step, reward / (1 - gamma)."""
+    best = task.make_task().max_return
+    return best / (1.0 - gamma) if task.stage == 2 and task.episode_end == "phrase" else best
 
 
 def stage_seed(cfg: TrainConfig, stage: int) -> int:
@@ -241,7 +248,7 @@ class Run:
             # (force_reset) makes the next learn() start from a reset of the new env.
             self.model.set_env(env, force_reset=True)
             self.model.replay_buffer.reset()
-        self.critic_bound.q_max = self.cfg.task(stage).make_task().max_return
+        self.critic_bound.q_max = value_bound(self.cfg.task(stage), self.cfg.gamma)
 
     def start_from(self, run_dir: Path) -> None:
         """--stage 2 --init-from RUN: the networks of a run that trained stage 1, and its step count (so
