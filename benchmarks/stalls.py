@@ -32,6 +32,12 @@ SHARED = Path(__file__).resolve().parents[2] / "shared" / "phrases" / "mackenzie
 LIMIT_MARGIN_RAD = np.radians(2.0)
 
 
+def height_mm(batch: TypingBatch, i: int) -> float:
+    """Slot i's fingertip centre above the point where the fingertip sphere meets the key plane (mm)."""
+    keypad = batch.keyboards[batch.state[i].keyboard].keypad
+    return 1000 * (float(batch.fingertip(i) @ keypad.normal) - keypad.touch_at)
+
+
 def touching_bodies(model, d, keypad) -> tuple[str, ...]:
     """The arm bodies in contact with the keyboard (keys or surface), by name."""
     if d.ncon == 0:
@@ -58,8 +64,7 @@ def instrument_heights(after_press: list, stall_peaks: list) -> None:
         for i, s in enumerate(self.state):
             if s.finished or s.sequence is None:
                 continue
-            kp = self.keyboards[s.keyboard].keypad
-            h = 1000 * (float(self.fingertip(i) @ kp.normal) - kp.touch_at)
+            h = height_mm(self, i)
             low, left, peak = track.get(i, (np.inf, 0, -np.inf))
             if left:
                 low, left = min(low, h), left - 1
@@ -91,7 +96,7 @@ def instrument(records: list) -> None:
             tip = self.fingertip(i)
             records.append(dict(
                 batch=id(self), serial=s.serial, pos=s.pos, armed=bool(s.armed),
-                height_mm=1000 * (float(tip @ kb.keypad.normal) - kb.keypad.touch_at),
+                height_mm=height_mm(self, i),
                 touching=kb.keypad.touching(d), touching_bodies=touching_bodies(kb.model, d, kb.keypad),
                 at_limit=int(np.sum((q - lo < LIMIT_MARGIN_RAD) | (hi - q < LIMIT_MARGIN_RAD))),
                 saturated=int(np.sum(np.abs(self.activation[i]) > 0.95)),

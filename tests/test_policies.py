@@ -145,3 +145,12 @@ def test_simulation_uses_the_motor_model_the_policy_was_trained_with(tmp_path, m
     monkeypatch.setattr(TypingBatch, "__init__", spy)
     simulate(default_layout(), ["ab"], tmp_path / "p", SimConfig(condition="mid-air", workers=1, hands=1))
     assert seen and all(s == (arm, actuator == "second-order", "v2") for s in seen)
+
+
+def test_the_test_policy_has_the_shape_of_what_ships(random_policy):
+    """Simulation, sweep and CLI tests run `random_policy`: it must be today's observation, motors and arm."""
+    from vkbd.model.arm import ArmConfig
+
+    test, shipped = load_policy(random_policy, "mid-air"), load_policy(shipped_policy_dir("mid-air"), "mid-air")
+    assert test.obs_layout == shipped.obs_layout == "v2" and test.metadata["obs_dim"] == shipped.metadata["obs_dim"]
+    assert test.arm() == shipped.arm() == ArmConfig() and test.metadata["hidden"] == shipped.metadata["hidden"]

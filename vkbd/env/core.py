@@ -343,28 +343,20 @@ class TypingBatch:
                                               self.tolerance(i), hit, timed_out)
             reward[i] = out.reward
             infos[i].update(out.terms)
-            if hit is not None and self._waits_for_release(i):
+            # a press before the phrase's last character: with episode_end release or phrase, not an episode's end
+            within = hit is not None and self.task.stage == 2 and s.pos + 1 < len(s.sequence)
+            if within and self.task.episode_end == "release":
                 self._pressed(i, hit, infos[i])
             elif out.done or timed_out:
-                # episode_end phrase: a press within the phrase moves on to the next target, not terminal
-                goes_on = out.done and hit is not None and self.task.episode_end == "phrase" and self._within_phrase(i)
+                goes_on = within and self.task.episode_end == "phrase"  # the next character, same episode
                 terminated[i] = not goes_on and (out.done or out.terminal_timeout)
                 truncated[i] = not goes_on and not terminated[i]
                 self._end_episode(i, out, hit, infos[i])
         return reward, terminated, truncated, infos, hits
 
-    def _waits_for_release(self, i: int) -> bool:
-        """episode_end release: does this press's episode go on until the release? (Not at a phrase's
-        last character: the arm is reset there.)"""
-        return self.task.episode_end == "release" and self._within_phrase(i)
-
-    def _within_phrase(self, i: int) -> bool:
-        """Stage 2: is the target not the phrase's last character?"""
-        s = self.state[i]
-        return self.task.stage == 2 and s.pos + 1 < len(s.sequence)
-
     def _pressed(self, i: int, hit: Hit, info: dict) -> None:
-        """The press is paid and the next character becomes the target; the episode goes on."""
+        """episode_end release: the press is paid and the next character becomes the target; the episode
+        goes on until the release."""
         s = self.state[i]
         info["phrase_serial"], info["char_pos"] = s.serial, s.pos
         s.releasing, s.pressed_correct = True, hit.correct

@@ -74,7 +74,7 @@ class HitTask:
 
     def release_outcome(self, armed: bool, pressed_correct: bool, timed_out: bool) -> Outcome:
         """After a press whose episode runs until the release: reward_step until the fingertip is armed
-        again; a hand that is not within the time limit is a wrong outcome, as a missing press is."""
+        again; a hand not released within the time limit is a wrong outcome, as a missing press is."""
         r_hit = self.reward_wrong if timed_out and not armed else 0.0
         return Outcome(self.reward_step + r_hit, {"reward_step": self.reward_step, "reward_hit": r_hit},
                        done=armed, success=armed and pressed_correct, terminal_timeout=timed_out and not armed)
