@@ -85,7 +85,10 @@ def export_untrained_policy(directory: Path, condition: str = "mid-air") -> Path
     task = cfg.task(2)
     stages = {"1": {"steps": 0, "tolerance_m": 0.0125, "success_rate": 0.0, "converged": False, "wall_s": 0.0},
               "2": {"steps": 0, "tolerance_m": 0.0, "success_rate": 0.0, "wall_s": 0.0}}
+    from vkbd.layout import default_layout
+
     meta = policy_metadata(config=cfg.model_dump(mode="json"), condition=condition, layout_name="dudley2019-hex",
+                           press=default_layout().press.model_dump(mode="json"),
                            arm=cfg.arm, task=task, hidden=cfg.hidden, stages=stages, wall_s=0.0, seed=cfg.seed,
                            ent_coef=cfg.ent_coef_init)
     actor = Actor(meta["obs_dim"], meta["act_dim"], tuple(meta["hidden"]))

@@ -80,7 +80,9 @@ def test_the_test_policy_is_exported_like_the_shipped_ones(random_policy):
     from vkbd.policy.io import BEHAVIOUR_FIELDS
 
     test, shipped = load_policy(random_policy), load_policy(shipped_policy_dir("mid-air"))
-    assert set(test.metadata) == set(shipped.metadata) - {"parent_command", "snapshot"}  # those two: optional
+    optional = {"parent_command", "snapshot", "press"}  # press: policies exported before it was recorded lack it
+    assert set(test.metadata) - optional == set(shipped.metadata) - optional
+    assert test.metadata["press"] == default_layout().press.model_dump(mode="json")  # the keyboard it trained on
     for field in set(BEHAVIOUR_FIELDS) - {"noise"}:
         assert test.metadata[field] == shipped.metadata[field], field
     assert test.arm().motor.actuator == "second-order" and test.obs_layout == "v2"
@@ -154,3 +156,22 @@ def test_the_test_policy_has_the_shape_of_what_ships(random_policy):
     test, shipped = load_policy(random_policy, "mid-air"), load_policy(shipped_policy_dir("mid-air"), "mid-air")
     assert test.obs_layout == shipped.obs_layout == "v2" and test.metadata["obs_dim"] == shipped.metadata["obs_dim"]
     assert test.arm() == shipped.arm() == ArmConfig() and test.metadata["hidden"] == shipped.metadata["hidden"]
+
+
+def test_a_policy_records_no_path_of_the_machine_it_trained_on(random_policy):
+    """Policies are shared data: their metadata names the built-in keyboard, not where it lay on disk."""
+    from pathlib import PurePath
+
+    def strings(value):
+        if isinstance(value, dict):
+            for v in value.values():
+                yield from strings(v)
+        elif isinstance(value, list):
+            for v in value:
+                yield from strings(v)
+        elif isinstance(value, str):
+            yield value
+
+    meta = load_policy(random_policy).metadata
+    assert meta["config"]["layout"] is None
+    assert not [s for s in strings(meta) if PurePath(s).is_absolute()]

@@ -13,7 +13,6 @@ from pydantic import BaseModel, ConfigDict, Field, PositiveInt
 from vkbd.env.core import ObsLayout, TaskConfig
 from vkbd.env.noise import MotorNoise
 from vkbd.model.arm import ArmConfig
-from vkbd.paths import default_layout_path
 
 # Key pitch and key size each 0.6-1.4 x the layout's, keys never larger than the pitch allows: 15 keyboards.
 SCALES = (0.6, 0.8, 1.0, 1.2, 1.4)
@@ -28,7 +27,7 @@ class TrainConfig(BaseModel):
     lab: bool = False  # train on the pointing lab (vkbd.env.pointing) on the layout's plane instead of typing
     stages: list[Literal[1, 2]] = [1, 2]
     steps: dict[int, PositiveInt] = {1: 400_000, 2: 1_200_000}  # env steps per stage (stage 1 stops at convergence)
-    layout: str = str(default_layout_path())
+    layout: str | None = None  # layout JSON; None: the shipped study keyboard (no machine path recorded)
     corpus: str | None = None  # stage-2 text; None: the built-in corpus
     out: str = "runs/mid-air"
     seed: int = 0

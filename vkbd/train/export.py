@@ -25,6 +25,7 @@ def export_policy(directory: Path, cfg: TrainConfig, layout: Layout, model: SAC,
             snapshot=True, wall_s=round(wall_s - state.stage_wall_start, 1)).to_json()
     meta = policy_metadata(config=cfg.model_dump(mode="json"), condition=cfg.condition,
                            layout_name=f"pointing-lab on {layout.name}" if cfg.lab else layout.name,
+                           press=layout.press.model_dump(mode="json"),
                            arm=cfg.arm, task=cfg.task(2), hidden=cfg.hidden, stages=stages, wall_s=wall_s,
                            seed=cfg.seed, ent_coef=float(model.log_ent_coef.detach().exp()),
                            snapshot=snapshot.to_json() if snapshot else None, parent_command=parent_command)

@@ -28,13 +28,14 @@ def command_line() -> list[str]:
     return argv
 
 
-def policy_metadata(*, config: dict, condition: str, layout_name: str, arm: ArmConfig, task: TaskConfig,
+def policy_metadata(*, config: dict, condition: str, layout_name: str, press: dict, arm: ArmConfig, task: TaskConfig,
                     hidden, stages: dict, wall_s: float, seed: int, ent_coef: float,
                     snapshot: dict | None = None, parent_command: list[str] | None = None) -> dict:
     meta = {
         "format": FORMAT,
         "condition": condition,
         "layout": layout_name,
+        "press": press,  # how the training keyboard detected a press (docs/layouts.md#key-presses)
         "obs_layout": task.obs_layout,
         "obs_dim": OBS_SIZES[task.obs_layout], "act_dim": 7, "hidden": list(hidden),
         "arm": arm.model_dump(mode="json"),

@@ -35,6 +35,7 @@ from vkbd.errors import VkbdError
 from vkbd.layout import load_layout
 from vkbd.layout.schema import Layout
 from vkbd.model.reach import check_reach
+from vkbd.paths import default_layout_path
 from vkbd.train.checkpoint import checkpoint_dir, load_checkpoint, read_state, save_checkpoint
 from vkbd.train.config import TrainConfig
 from vkbd.train.export import export_policy
@@ -170,7 +171,7 @@ class Run:
         self.cfg = cfg
         self.out = Path(cfg.out)
         self.parent_command = parent_command
-        self.layout = load_layout(cfg.layout, checks=[check_reach])
+        self.layout = load_layout(cfg.layout or default_layout_path(), checks=[check_reach])
         self.log = RunLog(self.out)
         self.progress = StageProgress(progress)
         self.t0 = time.monotonic()
