@@ -173,13 +173,13 @@ def test_the_fast_path_types_exactly_what_the_full_press_check_does(condition, m
 
 
 @pytest.mark.parametrize("condition", ["mid-air", "surface"])
-def test_the_shipped_policies_type_as_before_the_press_and_noise_rework(condition, tmp_path, capsys, monkeypatch):
-    """Same seed, same traces: the shipped policies on the default keyboard (the paper's press rule, their
-    recorded noise) type the touches recorded with the code before presses moved to vkbd.env.press and
-    the noise gained its interval (tests/data: two phrases, seed 5), on the MuJoCo release pinned in
-    constraints.txt. The same keys, in the same order, by the same hands; times and positions to rounding:
-    torch and numpy pick their SIMD kernels by CPU (AVX-512 or AVX2), so the last digits, and from there a
-    fraction of a millimetre, differ between machines (one machine repeats itself to the digit)."""
+def test_the_shipped_policies_type_the_recorded_touches_for_the_same_seed(condition, tmp_path, capsys, monkeypatch):
+    """Same seed, same traces: the shipped policies on the default keyboard type the touches recorded in
+    tests/data (two phrases, seed 5; regenerate them only for a change meant to alter traces, such as
+    the per-keystroke random streams), on the MuJoCo release pinned in constraints.txt. The same keys, in
+    the same order, by the same hands; times and positions to rounding: torch and numpy pick their SIMD
+    kernels by CPU (AVX-512 or AVX2), so the last digits, and from there a fraction of a millimetre,
+    differ between machines (one machine repeats itself to the digit)."""
     import csv
     from pathlib import Path
 
@@ -260,3 +260,30 @@ def test_a_phrase_episode_ends_at_its_last_press(monkeypatch):
     _scripted(b, monkeypatch, [[g.x, g.y, 0.002], [h.x, h.y, 0.03], [h.x, h.y, 0.002]])
     ends = [bool(b.step(np.zeros((1, 7)))[1][0]) for _ in range(3)]
     assert ends == [False, False, True]
+
+
+def test_each_character_of_a_seeded_job_draws_from_its_own_seed(monkeypatch):
+    """Common random numbers per keystroke: however many control steps (and noise draws) the first
+    character took, the second meets the same generator, so keyboards compared on the same seeds stay
+    paired after their first difference in timing."""
+    def second_character_draws(approach_steps):
+        b, lay = _batch(VR, task=QUIET.model_copy(update={"episode_end": "phrase"}))
+        _phrase(b, lay, "gh")
+        b.state[0].seed = (7, 3, 0, 0)  # a simulated job's seed (vkbd.simulate.engine.job_seed)
+        b.rngs[0] = np.random.default_rng(b.state[0].seed)
+        g = lay.key("g")
+        path = iter([[g.x, g.y, 0.03]] * approach_steps + [[g.x, g.y, 0.002]])
+
+        def physics(i, action, dt):
+            b.actuate(i, action)  # draws this period's motor noise, as the physics does
+            return _place(b, next(path)), False
+
+        monkeypatch.setattr(b, "_physics", physics)
+        for _ in range(approach_steps + 1):
+            b.step(np.zeros((1, 7)))
+        assert lay.keys[b.target(0)].label == "h"
+        return b.rngs[0].standard_normal(4)
+
+    first = second_character_draws(1)
+    assert np.array_equal(first, second_character_draws(6))
+    assert np.array_equal(first, np.random.default_rng((7, 3, 0, 0, 1)).standard_normal(4))

@@ -137,7 +137,7 @@ th{{background:#eee}}td:nth-child(-n+3){{text-align:left}}figure{{margin:1em 0}}
 <ul id="verdicts">{verdicts}</ul>
 {notes}
 <p>Every keyboard typed the same {len(plan.phrases)} phrase(s) × {cfg.repeats} repeat(s) with the same random
-streams per phrase (common random numbers), {cfg.hands} hand(s), seed {cfg.seed}. A difference is the other
+streams per keystroke (common random numbers), {cfg.hands} hand(s), seed {cfg.seed}. A difference is the other
 keyboard minus {e(base)} on the same phrase and repeat, averaged; its 95 % interval is a percentile bootstrap
 over phrases ({cfg.bootstrap} resamples) that draws the same phrases for both keyboards (paired). The
 unpaired interval resamples each keyboard's phrases on its own, as two separate runs would be summarised.

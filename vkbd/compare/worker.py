@@ -2,8 +2,9 @@
 
 A task carries plain data (layout dict, phrases, policy bytes), as a sweep's does. Phrases keep their
 ids in the phrases file, and each (phrase, repeat, hand) draws its noise from a generator seeded by
-(seed, phrase id, repeat, hand) alone, so every keyboard types a phrase with the same random streams
-(common random numbers), whatever the shard, batch or worker.
+(seed, phrase id, repeat, hand) alone, and each character of it from (that, its position), so every
+keyboard types each keystroke of a phrase with the same random streams (common random numbers), whatever
+the shard, batch or worker, and whatever the keystrokes before it took.
 """
 
 from __future__ import annotations

@@ -118,6 +118,7 @@ class _EnvState:
     keyboard: int = 0  # index into TypingBatch.keyboards
     releasing: bool = False  # episode_end release: pressed, the episode waits for the release
     pressed_correct: bool = False  # ... and whether that press was correct
+    seed: tuple[int, ...] | None = None  # the job's seed: each character's draws start from (seed, position)
     extra: dict = field(default_factory=dict)
 
     @property
@@ -266,8 +267,9 @@ class TypingBatch:
         if job is None or len(job.keys) == 0:
             s.finished, s.sequence = True, None
             return False
-        if job.seed is not None:
-            self.rngs[i] = np.random.default_rng(job.seed)
+        s.seed = None if job.seed is None else tuple(np.atleast_1d(job.seed).tolist())
+        if s.seed is not None:
+            self.rngs[i] = np.random.default_rng(s.seed)
         s.sequence, s.pos, s.steps, s.finished = np.asarray(job.keys), 0, 0, False
         s.releasing = False
         s.serial, self.phrases_begun = self.phrases_begun, self.phrases_begun + 1
@@ -360,7 +362,16 @@ class TypingBatch:
         s = self.state[i]
         info["phrase_serial"], info["char_pos"] = s.serial, s.pos
         s.releasing, s.pressed_correct = True, hit.correct
+        self._next_character(i)
+
+    def _next_character(self, i: int) -> None:
+        """The next character becomes the target. A seeded job redraws its generator from (seed, position):
+        the same character of the same job then meets the same motor and policy noise on any keyboard,
+        however long the characters before it took (common random numbers per keystroke, `vkbd compare`)."""
+        s = self.state[i]
         s.pos += 1
+        if s.seed is not None and s.pos < len(s.sequence):
+            self.rngs[i] = np.random.default_rng((*s.seed, s.pos))
 
     def _physics(self, i: int, action: np.ndarray, dt: float) -> tuple[Hit | None, bool]:
         """Step slot i through one control period; stage 2 stops at the first hit. (hit, unstable)."""
@@ -404,7 +415,7 @@ class TypingBatch:
             s.releasing = False
             return
         info["phrase_serial"], info["char_pos"] = s.serial, s.pos
-        s.pos += 1
+        self._next_character(i)
         if s.pos >= len(s.sequence):
             info["phrase_done"] = True
             self.begin_phrase(i)

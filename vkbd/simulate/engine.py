@@ -6,7 +6,8 @@ its state through the phrase and is frozen while the other hand moves, so the tw
 be simulated independently and their movement times interleaved afterwards. Many jobs step together in
 one batch per hand, with one batched policy forward per control step; chunks of phrases run in
 parallel processes. Each job draws all its randomness (reset pose, policy sampling, motor noise) from
-its own generator, seeded by (seed, phrase, repeat, hand) (`job_seed`), and the policy always runs on a
+its own generator, seeded by (seed, phrase, repeat, hand) (`job_seed`) and from the second character on by
+(that, the character's position), and the policy always runs on a
 batch of the same shape, so a phrase's trace depends neither on its neighbours nor on the batch size or
 worker count. The condition is the policy's own: `simulate` checks it against the requested one once.
 """
