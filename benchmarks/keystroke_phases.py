@@ -67,6 +67,7 @@ def main() -> None:
     p.add_argument("--limit", type=int, default=100)
     p.add_argument("--hands", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--condition", choices=("mid-air", "surface", "both"), default="both")
     args = p.parse_args()
     phrases, _, _ = read_phrases(args.phrases, default_layout(), lowercase=True, skip_unsupported=True)
     phrases = phrases[:args.limit]
@@ -75,7 +76,7 @@ def main() -> None:
     print(f"{len(phrases)} phrases of {args.phrases.name}, hands={args.hands}; ms, mean (median)")
     print(f"{'condition':<9} {'n':>6} {'contact':>14} {'lift-off':>14} {'approach':>14} {'keystroke':>14} "
           f"{'single-peak':>11} {'peak m/s':>8}")
-    for condition in ("mid-air", "surface"):
+    for condition in (("mid-air", "surface") if args.condition == "both" else (args.condition,)):
         events_hook.clear()
         r = measure(condition, phrases, args.hands, args.seed, events_hook, args.policies)
         cells = " ".join(f"{r[k][0]:7.0f} ({r[k][1]:4.0f})" for k in ("contact", "lift-off", "approach", "keystroke"))
