@@ -150,6 +150,52 @@ def test_one_order_ranks_the_snapshots_and_the_final_policy():
     assert best.beats(StageResult(steps=800, tolerance_m=0.001, success_rate=1.0))  # the tolerance first
     assert not best.beats(StageResult(steps=800, tolerance_m=0.0, success_rate=0.9 + 1e-9))  # a tie: not better
     assert Snapshot.take(600, 0.0, 0.95, 2.0).beats(best) and not best.beats(best)
+    # policies that both took the typing test compare by it at equal tolerance, whatever the window said
+    tested = Snapshot.take(700, 0.0, 0.5, 3.0, typing_accuracy=0.8)
+    assert tested.beats(Snapshot.take(650, 0.0, 0.99, 2.5, typing_accuracy=0.7))
+    assert not tested.beats(StageResult(steps=800, tolerance_m=0.0, success_rate=0.1), 0.81)  # the final policy's
+    assert tested.beats(StageResult(steps=800, tolerance_m=0.0, success_rate=0.1))  # untested: the window
+    assert not tested.beats(StageResult(steps=800, tolerance_m=0.0, success_rate=0.9))
+
+
+def test_the_typing_test_scores_a_policy_and_leaves_the_generators_as_it_found_them(random_policy):
+    import random
+
+    import torch
+
+    from vkbd.layout import default_layout
+    from vkbd.train.evaluation import evaluation_phrases, typing_accuracy
+
+    layout = default_layout()
+    torch.manual_seed(3), np.random.seed(3), random.seed(3)
+    before = torch.get_rng_state(), np.random.get_state()[1].copy(), random.getstate()
+    accuracy = typing_accuracy(random_policy, layout, evaluation_phrases(layout, 1))
+    assert 0.0 <= accuracy <= 1.0
+    assert torch.equal(torch.get_rng_state(), before[0]) and np.array_equal(np.random.get_state()[1], before[1])
+    assert random.getstate() == before[2]
+    assert evaluation_phrases(layout, 30)[0] == "the river runs under the old bridge"
+
+
+def test_at_the_floor_the_typing_test_picks_the_snapshot_and_leaves_training_as_it_was(tmp_path, monkeypatch):
+    """With --snapshot-eval, snapshots at the curriculum's floor are kept by their typing test (here
+    scripted) and the final policy takes it too; the weights trained are those of a run without it."""
+    monkeypatch.setattr(Curriculum, "at_floor", property(lambda self: True))
+    longer = {"steps": {1: 1600, 2: 2000}}
+    plain = Run(small_config(tmp_path, "plain", stages=[2]).model_copy(update=longer), resume=False)
+    plain_dir = plain.execute()
+    scores = iter([0.5, 0.9, 0.3, 0.2, 0.1, 0.1, 0.1, 0.1])
+    tested = Run(small_config(tmp_path, "tested", stages=[2], snapshot_eval_phrases=1,
+                              snapshot_eval_every_steps=400).model_copy(update=longer), resume=False)
+    monkeypatch.setattr(tested, "typing_test", lambda policy_dir: next(scores))
+    shipped = tested.execute()
+    final_plain = load_policy(tmp_path / "plain" / "policy")
+    final_tested = load_policy(tmp_path / "tested" / "policy")
+    assert final_plain.metadata["sha256"] == final_tested.metadata["sha256"]  # training unchanged
+    best = load_policy(shipped).metadata["snapshot"]
+    assert shipped.name == "best-policy" and best["typing_accuracy"] == 0.9
+    assert tested.state.best.typing_accuracy == 0.9 and not (tmp_path / "tested" / "candidate-policy").exists()
+    assert "typing test: accuracy 90.0 %" in (tmp_path / "tested" / "events.log").read_text().replace("90.0%", "90.0 %")
+    assert plain_dir.name in ("policy", "best-policy")
 
 
 def test_the_help_states_the_defaults_of_trainconfig(monkeypatch):
@@ -260,6 +306,8 @@ def test_the_critics_bound_is_the_largest_return_of_the_episode():
     (("--gamma", "5"), "--gamma must lie in (0, 1)"),
     (("--noise-signal", "-1"), "--noise-signal"),
     (("--steps", "0"), "--steps"),
+    (("--steps", "1,2,3"), "--steps: expected N or N1,N2"),
+    (("--snapshot-eval", "31"), "--snapshot-eval"),
     (("--stage", "2"), "--init-from"),
     (("--init-from", "nowhere", "--stage", "2"), "no complete training checkpoint"),
     (("--corpus", "nope.txt"), "nope.txt"),

@@ -32,7 +32,7 @@ STAGES = {"1": [1], "2": [2], "all": [1, 2]}
 FLAGS = {"stages": "--stage", "arm": "--motor", "noise.signal_sd": "--noise-signal",
          "noise.constant_sd": "--noise-constant", "noise.interval_s": "--noise-interval",
          "ent_coef_init": "--ent-coef", "critic_warmup_steps": "--critic-warmup", "torch_threads": "--threads",
-         "checkpoint_every_s": "--checkpoint-every"}
+         "checkpoint_every_s": "--checkpoint-every", "snapshot_eval_phrases": "--snapshot-eval"}
 _BOUND_ERRORS = ("greater_than", "greater_than_equal", "less_than", "less_than_equal")
 
 
@@ -151,6 +151,19 @@ def merge_resume(saved: dict, overrides: dict) -> dict:
     return merged
 
 
+def _steps(text: str | None) -> dict[int, int] | None:
+    """--steps 24000 -> both stages 24000; --steps 400000,700000 -> stage 1 400k, stage 2 700k."""
+    if text is None:
+        return None
+    try:
+        counts = [int(part) for part in text.split(",")]
+    except ValueError:
+        counts = []
+    if len(counts) not in (1, 2):
+        raise VkbdError(f"--steps: expected N or N1,N2 (env steps of stage 1 and stage 2), got {text!r}")
+    return {1: counts[0], 2: counts[-1]}
+
+
 def _stage_list(text: str | None) -> list[int] | None:
     """--reset-spread-stages 1,2 -> [1, 2] (which stages exist is TrainConfig's check)."""
     if text is None:
@@ -164,7 +177,7 @@ def _stage_list(text: str | None) -> list[int] | None:
 def train_command(
     condition: Optional[str] = typer.Option(None, "--condition", help="mid-air | surface | all (both, in parallel, one core each); default {condition}"),
     stage: str = typer.Option("all", "--stage", help="1 | 2 | all"),
-    steps: Optional[int] = typer.Option(None, "--steps", help="env steps per stage (default: {steps_1} stage 1, which stops at convergence, {steps_2} stage 2)"),
+    steps: Optional[str] = typer.Option(None, "--steps", help="env steps per stage: N for each, or N1,N2 (default: {steps_1} stage 1, which stops at convergence, {steps_2} stage 2)"),
     layout: Optional[Path] = typer.Option(None, "--layout", help="layout JSON (default: the study keyboard)"),
     corpus: Optional[Path] = typer.Option(None, "--corpus", help="stage-2 text (default: built-in corpus)"),
     resume: bool = typer.Option(False, "--resume", help="continue the run in --out as it was configured"),
@@ -189,6 +202,7 @@ def train_command(
     lab: bool = typer.Option(False, "--lab", help="train on the pointing lab (reciprocal taps between two round targets) instead of typing"),
     reward_step: Optional[float] = typer.Option(None, "--reward-step", help="stage-2 reward paid every control step (default {reward_step})"),
     ent_coef: Optional[float] = typer.Option(None, "--ent-coef", help="initial entropy coefficient, auto-tuned from there (default {ent_coef_init})"),
+    snapshot_eval: Optional[int] = typer.Option(None, "--snapshot-eval", help="at the last stage's floor, score candidate snapshots by typing this many built-in phrases (0-30) instead of by the training window's success (default {snapshot_eval_phrases}: the window)"),
     critic_warmup: Optional[int] = typer.Option(None, "--critic-warmup", help="stage-2 env steps with the actor frozen while the critics learn (default {critic_warmup_steps})"),
     export: Optional[Path] = typer.Option(None, "--export", help="also copy the shipped policy here (with --condition all: EXPORT/<condition>)"),
     force: bool = typer.Option(False, "--force", help="let --export replace a policy already there"),
@@ -201,7 +215,7 @@ def train_command(
     options = {
         "condition": None if condition == ALL else condition,
         "stages": stages if stage != "all" or not resume else None,
-        "steps": {s: steps for s in (1, 2)} if steps is not None else None,
+        "steps": _steps(steps),
         "layout": str(layout) if layout else None, "corpus": str(corpus) if corpus else None,
         "seed": seed, "arm": _arm(default, motor),
         "noise": _noise(default, motor, noise_signal, noise_constant, noise_interval),
@@ -209,6 +223,7 @@ def train_command(
         "learning_rate": learning_rate, "gamma": gamma, "ent_coef_init": ent_coef,
         "critic_warmup_steps": critic_warmup, "torch_threads": threads, "checkpoint_every_s": checkpoint_every,
         "reset_spread": reset_spread, "reset_spread_stages": _stage_list(reset_spread_stages), "episode_end": episode_end, "hidden": _widths(hidden), "batch_size": batch_size, "lab": lab or None,
+        "snapshot_eval_phrases": snapshot_eval,
     }
     given = {k: v for k, v in options.items() if v is not None}
     config_from_options(given)  # every value through TrainConfig's checks before anything is read or written

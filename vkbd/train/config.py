@@ -65,6 +65,10 @@ class TrainConfig(BaseModel):
     init_from: str | None = None  # --stage 2 only: the checkpoint of a run that trained stage 1
     critic_warmup_steps: int = Field(20_000, ge=0)  # stage 2: actor frozen this many env steps
     snapshot_window: int = Field(200, gt=0)  # episodes behind a best-policy snapshot's success rate
+    # last stage, at the curriculum's floor: score candidate snapshots by typing this many built-in phrases
+    # (vkbd.train.evaluation) instead of by the window's success; 0: the window alone
+    snapshot_eval_phrases: int = Field(0, ge=0, le=30)
+    snapshot_eval_every_steps: int = Field(50_000, gt=0)  # ... and score one at least this often
 
     def noise_model(self) -> MotorNoise:
         return self.noise or MotorNoise.for_actuator(self.arm.motor.actuator, control_dt_s=0.02)

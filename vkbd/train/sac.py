@@ -21,6 +21,7 @@ it ships (export).
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from pathlib import Path
 
@@ -196,7 +197,14 @@ class Run:
         final = self.export(self.out / "policy")
         best, last = self.state.best, self.state.stage_done[str(cfg.stages[-1])]
         best_dir = self.out / "best-policy"
-        return best_dir if best_dir.is_dir() and best is not None and best.beats(last) else final
+        if not (best_dir.is_dir() and best is not None):
+            return final
+        final_accuracy = None
+        if best.typing_accuracy is not None:
+            final_accuracy = self.typing_test(final)
+            self.log_event(f"final policy: typing accuracy {final_accuracy:.1%} "
+                           f"(best snapshot {best.typing_accuracy:.1%} at step {best.steps})")
+        return best_dir if best.beats(last, final_accuracy) else final
 
     def run_stage(self, stage: int) -> None:
         """Train one stage's remaining steps, then record what it reached and checkpoint."""
@@ -277,10 +285,39 @@ class Run:
         if len(cur.outcomes) < min(self.cfg.snapshot_window, cur.config.window):
             return
         candidate = Snapshot.take(self.stage_steps(), cur.tolerance, cur.success_rate, self.wall_s())
-        if self.state.best is None or candidate.beats(self.state.best):
+        if self.cfg.snapshot_eval_phrases and cur.at_floor:
+            self.tested_snapshot(candidate)
+        elif self.state.best is None or candidate.beats(self.state.best):
             self.state.best = candidate
             self.export(self.out / "best-policy", snapshot=candidate)
             self.log_event(f"best policy so far: tolerance {cur.tolerance * 1000:.1f} mm, success {cur.success_rate:.1%}")
+
+    def tested_snapshot(self, candidate: Snapshot) -> None:
+        """At the floor, with `snapshot_eval_phrases`: a policy the window proposes (a new best success)
+        or one `snapshot_eval_every_steps` after the last test takes the typing test, and the best by the
+        test is kept."""
+        state, step = self.state, candidate.steps
+        proposed = state.window_best is None or candidate.beats(state.window_best)
+        due = state.last_test_step is None or step - state.last_test_step >= self.cfg.snapshot_eval_every_steps
+        if not (proposed or due):
+            return
+        if proposed:
+            state.window_best = candidate
+        state.last_test_step = step
+        trial = self.export(self.out / "candidate-policy", snapshot=candidate)
+        candidate.typing_accuracy = self.typing_test(trial)
+        kept = state.best is None or candidate.beats(state.best)
+        if kept:
+            state.best = candidate
+            self.export(self.out / "best-policy", snapshot=candidate)
+        shutil.rmtree(trial, ignore_errors=True)
+        self.log_event(f"typing test: accuracy {candidate.typing_accuracy:.1%} (window success "
+                       f"{candidate.success_rate:.1%}){'; best policy so far' if kept else ''}")
+
+    def typing_test(self, policy_dir: Path) -> float:
+        from vkbd.train.evaluation import evaluation_phrases, typing_accuracy
+
+        return typing_accuracy(policy_dir, self.layout, evaluation_phrases(self.layout, self.cfg.snapshot_eval_phrases))
 
     def export(self, directory: Path, snapshot: Snapshot | None = None) -> Path:
         return export_policy(directory, self.cfg, self.layout, self.model, self.state, self.wall_s(), snapshot,

@@ -47,14 +47,21 @@ class Snapshot(_Record):
     tolerance_m: float
     success_rate: float
     wall_s: float  # the run's wall time when it was taken
+    typing_accuracy: float | None = None  # its score on the fixed typing test, when it took one
 
     @classmethod
-    def take(cls, steps: int, tolerance_m: float, success_rate: float, wall_s: float) -> "Snapshot":
+    def take(cls, steps: int, tolerance_m: float, success_rate: float, wall_s: float,
+             typing_accuracy: float | None = None) -> "Snapshot":
         return cls(score=list(rank(tolerance_m, success_rate)), steps=steps, tolerance_m=tolerance_m,
-                   success_rate=success_rate, wall_s=round(wall_s, 1))
+                   success_rate=success_rate, wall_s=round(wall_s, 1), typing_accuracy=typing_accuracy)
 
-    def beats(self, other: Snapshot | StageResult) -> bool:
-        """Ranks above `other`: another snapshot, or the policy a stage ended with."""
+    def beats(self, other: Snapshot | StageResult, other_accuracy: float | None = None) -> bool:
+        """Ranks above `other`: another snapshot, or the policy a stage ended with. At equal tolerance
+        two policies that both took the typing test compare by it, otherwise by the window's success."""
+        theirs = other_accuracy if other_accuracy is not None else getattr(other, "typing_accuracy", None)
+        if self.typing_accuracy is not None and theirs is not None and \
+                round(self.tolerance_m, 6) == round(other.tolerance_m, 6):
+            return round(self.typing_accuracy, 4) > round(theirs, 4)
         return rank(self.tolerance_m, self.success_rate) > rank(other.tolerance_m, other.success_rate)
 
 
@@ -70,6 +77,8 @@ class RunState(_Record):
     init_from: str | None = None
     stage_wall_start: float = 0.0  # the run's wall time when the stage under way started
     best: Snapshot | None = None
+    window_best: Snapshot | None = None  # with the typing test: the best by the window alone (proposes)
+    last_test_step: int | None = None  # with the typing test: the stage step of the last one taken
     num_timesteps: int | None = None  # these two as save_checkpoint wrote them
     n_updates: int | None = None
 
