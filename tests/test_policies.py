@@ -40,7 +40,7 @@ def test_shipped_policies_are_the_output_of_one_training_command(condition):
     assert pol.arm() == ArmConfig() and pol.arm().motor.actuator == "second-order"
     assert pol.obs_layout == "v2" and meta["format"] == "vkbd-policy/2" and len(meta["behaviour_sha256"]) == 64
     assert meta["config"]["init_from"] is None  # trained from nothing
-    assert meta["command"][:2] == ["vkbd", "train"] and meta["parent_command"][:2] == ["vkbd", "train"]
+    assert meta["command"][:2] == ["vkbd", "train"]
     assert meta["config"]["condition"] == condition and meta["machine"]["cpu_count"] >= 1
     for stage in ("1", "2"):
         assert meta["stages"][stage]["steps"] > 0 and meta["stages"][stage]["wall_s"] > 0
@@ -80,13 +80,12 @@ def test_the_test_policy_is_exported_like_the_shipped_ones(random_policy):
     from vkbd.policy.io import BEHAVIOUR_FIELDS
 
     test, shipped = load_policy(random_policy), load_policy(shipped_policy_dir("mid-air"))
-    optional = {"parent_command", "snapshot", "press"}  # press: policies exported before it was recorded lack it
-    assert set(test.metadata) - optional == set(shipped.metadata) - optional
-    assert test.metadata["press"] == default_layout().press.model_dump(mode="json")  # the keyboard it trained on
-    for field in set(BEHAVIOUR_FIELDS) - {"noise"}:
+    assert set(test.metadata) == set(shipped.metadata) - {"parent_command", "snapshot"}  # those two: optional
+    assert test.metadata["press"] == shipped.metadata["press"] == default_layout().press.model_dump(mode="json")
+    for field in BEHAVIOUR_FIELDS:
         assert test.metadata[field] == shipped.metadata[field], field
     assert test.arm().motor.actuator == "second-order" and test.obs_layout == "v2"
-    assert MotorNoise(**test.metadata["noise"]) == MotorNoise.for_actuator("second-order")
+    assert MotorNoise(**test.metadata["noise"]).interval_s == 0.02  # the sources' interval (docs/arm-model.md)
 
 
 def test_an_old_policy_loads_and_types_with_the_set_up_it_was_trained_on(legacy_policy):
@@ -175,3 +174,35 @@ def test_a_policy_records_no_path_of_the_machine_it_trained_on(random_policy):
     meta = load_policy(random_policy).metadata
     assert meta["config"]["layout"] is None
     assert not [s for s in strings(meta) if PurePath(s).is_absolute()]
+
+
+def _without_outputs(argv: list[str]) -> list[str]:
+    """A `vkbd train` command line without where it wrote (--out, --export) and without --force."""
+    out, skip = [], False
+    for a in argv:
+        if skip:
+            skip = False
+        elif a in ("--out", "--export"):
+            skip = True
+        elif a != "--force":
+            out.append(a)
+    return out
+
+
+@pytest.mark.parametrize("condition", CONDITIONS)
+def test_make_policies_runs_the_commands_the_shipped_policies_record(condition):
+    """`make policies` reproduces what ships: its command for each condition is the one in the policy's
+    metadata, up to where the files go."""
+    import shlex
+
+    makefile = (ROOT / "Makefile").read_text()
+    variables = dict(line.split(" := ", 1) for line in makefile.splitlines() if " := " in line)
+    target = makefile.split("\npolicies:", 1)[1].split("\n\n", 1)[0]
+    commands = [shlex.split(part.split("&")[0].replace("$(VENV)/bin/vkbd", "vkbd"))
+                for part in target.split("\n") if "vkbd train" in part]
+    commands = [[w for word in cmd for w in (variables[word[2:-1]].split() if word.startswith("$(") else [word])]
+                for cmd in commands]
+    ours = [c for c in commands if c[c.index("--condition") + 1] == condition]
+    meta = load_policy(shipped_policy_dir(condition), condition).metadata
+    recorded = _without_outputs(meta["command"])
+    assert len(ours) == 1 and _without_outputs(ours[0]) == recorded

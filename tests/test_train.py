@@ -281,7 +281,7 @@ def test_spread_resets_only_in_the_stages_named():
 def test_episode_end_reaches_the_task():
     from vkbd.train.config import TrainConfig
 
-    assert TrainConfig().task(2).episode_end == "press"  # the paper's episodes, the shipped policies'
+    assert TrainConfig().task(2).episode_end == "press"  # the paper's episodes, the shipped surface policy's
     assert TrainConfig(episode_end="phrase").task(2).episode_end == "phrase"
 
 

@@ -56,7 +56,7 @@ class TrainConfig(BaseModel):
     # SB3's default initial entropy coefficient of 1.0 pays so much entropy per step that the agent avoids
     # ending episodes; auto-tuned from here.
     ent_coef_init: float = Field(0.1, gt=0)
-    # 128 x 128: as good in stage 1, 1.8x cheaper updates; stage 2 unproven (docs/decisions.md)
+    # 128 x 128 (the shipped mid-air policy): 1.8x cheaper updates; on the surface stage 1 lagged (docs/decisions.md)
     hidden: tuple[PositiveInt, PositiveInt] = (256, 256)
     checkpoint_every_s: float = Field(300.0, gt=0)
     log_every_steps: int = Field(5_000, gt=0)
