@@ -151,16 +151,22 @@ def merge_resume(saved: dict, overrides: dict) -> dict:
     return merged
 
 
+def _int_list(text: str, lengths: tuple[int, ...], error: str) -> list[int]:
+    """'128,128' -> [128, 128]; VkbdError(error) unless it is that many integers."""
+    try:
+        values = [int(part) for part in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) not in lengths:
+        raise VkbdError(error)
+    return values
+
+
 def _steps(text: str | None) -> dict[int, int] | None:
     """--steps 24000 -> both stages 24000; --steps 400000,700000 -> stage 1 400k, stage 2 700k."""
     if text is None:
         return None
-    try:
-        counts = [int(part) for part in text.split(",")]
-    except ValueError:
-        counts = []
-    if len(counts) not in (1, 2):
-        raise VkbdError(f"--steps: expected N or N1,N2 (env steps of stage 1 and stage 2), got {text!r}")
+    counts = _int_list(text, (1, 2), f"--steps: expected N or N1,N2 (env steps of stage 1 and stage 2), got {text!r}")
     return {1: counts[0], 2: counts[-1]}
 
 
@@ -261,13 +267,7 @@ def _widths(hidden: str | None) -> list[int] | None:
     """--hidden 128,128 -> [128, 128] (that they are positive is TrainConfig's check)."""
     if hidden is None:
         return None
-    try:
-        widths = [int(w) for w in hidden.split(",")]
-    except ValueError:
-        widths = []
-    if len(widths) != 2:
-        raise VkbdError(f"--hidden: expected two positive widths such as 128,128, got {hidden!r}")
-    return widths
+    return _int_list(hidden, (2,), f"--hidden: expected two positive widths such as 128,128, got {hidden!r}")
 
 
 def _arm(default: TrainConfig, motor: str | None) -> dict | None:
