@@ -26,16 +26,13 @@ for cond in $CONDITIONS; do
 done
 echo "== stalls (60 phrases, bimanual, seed 13)"
 python benchmarks/stalls.py --policies "$POL" --limit 60 --condition "$both"
-case " $CONDITIONS " in *" mid-air "*) ;; *)
-  echo "== keystroke phases and movement shape (60 phrases, right arm)"
-  python benchmarks/keystroke_phases.py --limit 60 --policies "$POL" --condition "$both"
-  exit 0;;
-esac
-echo "== whole-keyboard scale (60 phrases, right arm, mid-air)"
-vkbd sweep $LAYOUT "$OUT/phrases-60.txt" --lowercase --hands 1 --param key_scale=0.7,1.0,1.3 --policy "$POL/mid-air" -o "$OUT/sweep-key-scale"
-echo "== key size at fixed pitch (60 phrases, right arm, mid-air)"
-vkbd sweep $LAYOUT "$OUT/phrases-60.txt" --lowercase --hands 1 --param key_size=0.6,0.8,1.0 --policy "$POL/mid-air" -o "$OUT/sweep-key-size"
-echo "== Fitts' law (mid-air)"
-python benchmarks/fitts.py --condition mid-air --policy "$POL/mid-air"
+if [[ " $CONDITIONS " == *" mid-air "* ]]; then
+  echo "== whole-keyboard scale (60 phrases, right arm, mid-air)"
+  vkbd sweep $LAYOUT "$OUT/phrases-60.txt" --lowercase --hands 1 --param key_scale=0.7,1.0,1.3 --policy "$POL/mid-air" -o "$OUT/sweep-key-scale"
+  echo "== key size at fixed pitch (60 phrases, right arm, mid-air)"
+  vkbd sweep $LAYOUT "$OUT/phrases-60.txt" --lowercase --hands 1 --param key_size=0.6,0.8,1.0 --policy "$POL/mid-air" -o "$OUT/sweep-key-size"
+  echo "== Fitts' law (mid-air)"
+  python benchmarks/fitts.py --condition mid-air --policy "$POL/mid-air"
+fi
 echo "== keystroke phases and movement shape (60 phrases, right arm)"
 python benchmarks/keystroke_phases.py --limit 60 --policies "$POL" --condition "$both"

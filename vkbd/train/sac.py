@@ -186,6 +186,7 @@ class Run:
         self.warmup: CriticWarmup | None = None
         self.batch: TypingBatch | None = None
         self.converged = False
+        self._test_phrases: list[str] | None = None
 
     def execute(self) -> Path:
         """Train the remaining stages; returns the directory of the policy to ship."""
@@ -317,7 +318,9 @@ class Run:
     def typing_test(self, policy_dir: Path) -> float:
         from vkbd.train.evaluation import evaluation_phrases, typing_accuracy
 
-        return typing_accuracy(policy_dir, self.layout, evaluation_phrases(self.layout, self.cfg.snapshot_eval_phrases))
+        if self._test_phrases is None:  # the same phrases for every test of the run: read them once
+            self._test_phrases = evaluation_phrases(self.layout, self.cfg.snapshot_eval_phrases)
+        return typing_accuracy(policy_dir, self.layout, self._test_phrases)
 
     def export(self, directory: Path, snapshot: Snapshot | None = None) -> Path:
         return export_policy(directory, self.cfg, self.layout, self.model, self.state, self.wall_s(), snapshot,
