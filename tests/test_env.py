@@ -12,6 +12,7 @@ from vkbd.env.noise import MotorNoise
 from vkbd.env.stimuli import CorpusPassages, RandomKeys, load_corpus, normalise_text
 from vkbd.env.typing_env import TypingEnv, make_batch
 from vkbd.layout import default_layout
+from vkbd.model.arm import ArmConfig
 from vkbd.model.compile import KEY_THICKNESS_M
 from vkbd.model.ik import READY_SEED_DEG, solve_fingertip
 
@@ -289,12 +290,46 @@ def test_every_phrase_starts_with_the_arm_clear_of_the_keyboard(condition):
     assert all(starts)  # with 15 deg of noise many raw draws touch the keyboard; those are redrawn
 
 
+@pytest.mark.parametrize("condition", ["mid-air", "surface"])
+def test_a_phrase_starts_with_the_arm_held_still_against_gravity(condition):
+    """A held start keeps the fingertip where it is while the motors keep their activation; a start at
+    rest falls (in mid-air ~14 cm in 200 ms, through the keyboard plane before a movement can begin)."""
+    still = MotorNoise(signal_sd=0.0, constant_sd=0.0)
+    drop = {}
+    for start in ["hold", "rest"]:
+        b = make_batch(default_layout(), condition, 1, TaskConfig(stage=2, noise=still, start_motor=start), seed=4)
+        b.reset_arm(0)
+        tip = b.fingertip(0).copy()
+        held = b.activation[0].copy()
+        b.datas[0].ctrl[:] = held
+        for _ in range(50):  # 100 ms of physics with the motors as the reset left them
+            mujoco.mj_step(b.model, b.datas[0])
+        drop[start] = np.linalg.norm(b.fingertip(0) - tip)
+        if start == "hold":
+            assert np.all(np.abs(held) < 1.0) and np.any(held != 0.0)  # within the motors' range
+    assert drop["hold"] < 0.001
+    assert drop["rest"] > 0.01
+
+
+def test_a_policy_without_a_recorded_start_types_from_rest():
+    """Policies exported before the held start trained from motors at rest and are simulated so."""
+    from types import SimpleNamespace
+
+    from vkbd.simulate.engine import policy_task
+
+    meta = {"task": {"episode_s": 3.0}, "noise": {}, "control_dt_s": 0.02}
+    old = SimpleNamespace(metadata=meta, obs_layout="v2", arm=lambda: ArmConfig())
+    assert policy_task(old).start_motor == "rest"
+    meta["task"]["start_motor"] = "hold"
+    assert policy_task(old).start_motor == "hold"
+
+
 def test_observation_adds_actuator_state_armed_flag_and_target_size():
     env = TypingEnv(task=QUIET)
     obs, info = env.reset(seed=3)
     b = env.batch
     assert obs.shape == (OBS_SIZES["v2"],) == (41,)
-    assert np.all(obs[24:38] == 0.0)  # motors at rest after a reset
+    assert np.all(obs[24:38] == 0.0)  # motors at rest after a reset (the default start)
     assert obs[38] == 1.0  # armed: the reset pose is clear of the keyboard
     key = env.layout.key(info["target"])
     w, h = np.ptp(key.outline(), axis=0) / 2

@@ -278,6 +278,22 @@ def test_spread_resets_only_in_the_stages_named():
     assert [first.task(s).reset_spread for s in (1, 2)] == [0.5, 0.0]
 
 
+def test_a_held_start_reaches_the_task_and_is_recorded_only_when_held():
+    from vkbd.train.metadata import policy_metadata
+
+    assert TrainConfig().task(2).start_motor == "rest"  # what the shipped policies trained with
+    for stage in (1, 2):
+        assert TrainConfig(start_motor="hold").task(stage).start_motor == "hold"
+    records = {}
+    for start in ("rest", "hold"):
+        cfg = TrainConfig(start_motor=start)
+        records[start] = policy_metadata(config={}, condition="mid-air", layout_name="x", press={}, arm=cfg.arm,
+                                         task=cfg.task(2), hidden=[8], stages={}, wall_s=0.0, seed=0,
+                                         ent_coef=0.1)["task"]
+    assert "start_motor" not in records["rest"]  # a record without it means rest, as every earlier policy
+    assert records["hold"]["start_motor"] == "hold"
+
+
 def test_episode_end_reaches_the_task():
     from vkbd.train.config import TrainConfig
 
@@ -318,6 +334,7 @@ def test_the_critics_bound_is_the_largest_return_of_the_episode():
     (("--reset-spread", "1.5"), "--reset-spread"),
     (("--reset-spread-stages", "3"), "--reset-spread-stages"),
     (("--episode-end", "relase"), "--episode-end: input should be 'press', 'release' or 'phrase'"),
+    (("--start-motor", "held"), "--start-motor: input should be 'rest' or 'hold'"),
     (("--noise-interval", "0"), "--noise-interval must be positive"),
     (("--batch-size", "0"), "--batch-size must be positive"),
     (("--critic-warmup", "-1"), "--critic-warmup must be non-negative"),

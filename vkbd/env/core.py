@@ -51,6 +51,10 @@ class TaskConfig(BaseModel):
     reward_step: float = Field(-0.1, description="stage 2: paid every control step (the pressure to be fast)")
     ready_height_m: float = Field(0.05, description="the arm starts with the fingertip this far above the keyboard centre")
     reset_noise_deg: float = 5.0
+    start_motor: Literal["rest", "hold"] = Field("rest", description=(
+        "second-order motors at a phrase start near the ready pose. rest: zero activation, so the arm "
+        "starts falling (what the shipped policies trained with); hold: the activation that holds the start "
+        "posture still against gravity, as a person's raised arm before typing (docs/decisions.md)"))
     count_misses: bool = Field(False, description=(
         "a press outside every key ends the episode as an error, as a miss in ISO 9241-9 pointing (the "
         "pointing lab); typing: it types nothing and only costs time"))
@@ -221,7 +225,22 @@ class TypingBatch:
             mujoco.mj_forward(kb.model, d)
             self.state[i].press = PressState(armed=kb.keypad.ready(d))
             if self.state[i].armed:
+                if not (spread and attempt < tries) and self.task.start_motor == "hold":
+                    self.hold_still(i)
                 return
+
+    def hold_still(self, i: int) -> None:
+        """Set slot i's motor state to the activation that holds its posture at rest (inverse dynamics
+        with zero velocity and acceleration, clipped to the motors' range). Instant motors have no state."""
+        if not self.second_order:
+            return
+        d, model = self.datas[i], self.keyboards[self.state[i].keyboard].model
+        d.qvel[:] = 0.0
+        d.qacc[:] = 0.0
+        mujoco.mj_inverse(model, d)
+        torque = d.qfrc_inverse[self.index.joint_dof]
+        self.excitation[i] = self.activation[i] = np.clip(torque / model.actuator_gear[:, 0], -1.0, 1.0)
+        mujoco.mj_forward(model, d)
 
     def actuate(self, i: int, action: np.ndarray) -> np.ndarray:
         """The activation of every physics step of this control period, (substeps, joints); advances the

@@ -203,6 +203,7 @@ def train_command(
     reset_spread: Optional[float] = typer.Option(None, "--reset-spread", help="share of phrases starting from a random posture and motor state (default {reset_spread})"),
     reset_spread_stages: Optional[str] = typer.Option(None, "--reset-spread-stages", help="the stages whose phrases may start spread: 1, 2 or 1,2 (default {reset_spread_stages})"),
     episode_end: Optional[str] = typer.Option(None, "--episode-end", help="stage 2: what ends an episode: press (the paper), release (the fingertip armed again after a press) or phrase (a press within a phrase is not terminal); default {episode_end}"),
+    start_motor: Optional[str] = typer.Option(None, "--start-motor", help="motors at a phrase start: rest (the arm starts falling) or hold (holding the start posture against gravity); default {start_motor}"),
     hidden: Optional[str] = typer.Option(None, "--hidden", help="hidden layer widths of actor and critics, e.g. 128,128 (default {hidden})"),
     batch_size: Optional[int] = typer.Option(None, "--batch-size", help="SAC minibatch size (default {batch_size})"),
     lab: bool = typer.Option(False, "--lab", help="train on the pointing lab (reciprocal taps between two round targets) instead of typing"),
@@ -228,7 +229,7 @@ def train_command(
         "reward_step": reward_step, "n_envs": n_envs, "gradient_steps": gradient_steps,
         "learning_rate": learning_rate, "gamma": gamma, "ent_coef_init": ent_coef,
         "critic_warmup_steps": critic_warmup, "torch_threads": threads, "checkpoint_every_s": checkpoint_every,
-        "reset_spread": reset_spread, "reset_spread_stages": _stage_list(reset_spread_stages), "episode_end": episode_end, "hidden": _widths(hidden), "batch_size": batch_size, "lab": lab or None,
+        "reset_spread": reset_spread, "reset_spread_stages": _stage_list(reset_spread_stages), "episode_end": episode_end, "start_motor": start_motor, "hidden": _widths(hidden), "batch_size": batch_size, "lab": lab or None,
         "snapshot_eval_phrases": snapshot_eval,
     }
     given = {k: v for k, v in options.items() if v is not None}

@@ -41,6 +41,8 @@ class TrainConfig(BaseModel):
     reset_spread_stages: list[Literal[1, 2]] = [1, 2]
     # stage 2: what ends an episode: a press (the paper), its release, or the phrase (docs/decisions.md)
     episode_end: Literal["press", "release", "phrase"] = "press"
+    # the motors at a phrase start: at rest (the arm falls) or holding the posture (docs/decisions.md)
+    start_motor: Literal["rest", "hold"] = "rest"
     obs_layout: ObsLayout = "v2"
     # keyboard geometry per phrase: (pitch, key size) scales of the layout (docs/training.md)
     keyboard_scales: tuple[tuple[float, float], ...] = TRAINING_KEYBOARDS
@@ -77,4 +79,4 @@ class TrainConfig(BaseModel):
         return TaskConfig(stage=stage, noise=self.noise_model(), reward_step=self.reward_step,
                           obs_layout=self.obs_layout, keyboard_scales=self.keyboard_scales,
                           reset_spread=self.reset_spread if stage in self.reset_spread_stages else 0.0,
-                          count_misses=self.lab, episode_end=self.episode_end)
+                          count_misses=self.lab, episode_end=self.episode_end, start_motor=self.start_motor)
