@@ -341,3 +341,22 @@ def test_decoder_params_add_cer_corr(tmp_path, random_policy, cluster, vkbd):
     s = pd.read_csv(out / "summary.csv")
     assert np.isclose(s[s.metric == "cer_corr_pct"]["mean"].iloc[0], 100 * df.cer_corr.mean())
     assert (out / "recommendation.txt").read_text().startswith("no recommendation: ")  # 2 phrases, one point
+
+
+def test_a_worker_never_reuses_a_policy_copy_with_other_metadata(tmp_path, monkeypatch):
+    """Same weights, other behaviour (a re-export under a newer task record): each gets its own copy."""
+    import hashlib
+
+    from vkbd.sweep import worker
+
+    monkeypatch.setattr(worker.tempfile, "gettempdir", lambda: str(tmp_path))
+    monkeypatch.setattr(worker, "_POLICY_DIRS", {})
+    weights = b"the same weights"
+    sha = hashlib.sha256(weights).hexdigest()
+    old = worker.PolicyBlob(sha256=sha, metadata=b'{"task": {}}', weights=weights)
+    new = worker.PolicyBlob(sha256=sha, metadata=b'{"task": {"start_motor": "hold"}}', weights=weights)
+    a = worker.materialize_policy(old)
+    monkeypatch.setattr(worker, "_POLICY_DIRS", {})  # a new worker process finds the earlier copy on disk
+    b = worker.materialize_policy(new)
+    assert a != b
+    assert (a / worker.METADATA).read_bytes() == old.metadata and (b / worker.METADATA).read_bytes() == new.metadata

@@ -59,14 +59,19 @@ _DECODER_PARTS: dict[tuple, tuple] = {}
 
 
 def materialize_policy(blob: PolicyBlob) -> Path:
-    """Write the policy to this machine's temp dir once per process (atomic rename; sha256 verified)."""
-    cached = _POLICY_DIRS.get(blob.sha256)
+    """Write the policy to this machine's temp dir once per process (atomic rename; sha256 verified).
+    The copy is named by weights and metadata together: the same weights may come with other behaviour
+    (a policy re-exported under a newer task record), and a copy left by an earlier sweep is reused only
+    when both files match."""
+    key = hashlib.sha256(blob.sha256.encode() + hashlib.sha256(blob.metadata).digest()).hexdigest()
+    cached = _POLICY_DIRS.get(key)
     if cached is not None and (cached / WEIGHTS).is_file():
         return cached
     if hashlib.sha256(blob.weights).hexdigest() != blob.sha256:
         raise RuntimeError("policy bytes do not match their sha256 (damaged in transfer)")
-    final = Path(tempfile.gettempdir()) / f"vkbd-sweep-policy-{blob.sha256[:16]}"
-    if not (final / WEIGHTS).is_file() or sha256_of(final / WEIGHTS) != blob.sha256:
+    final = Path(tempfile.gettempdir()) / f"vkbd-sweep-policy-{key[:16]}"
+    if (not (final / WEIGHTS).is_file() or sha256_of(final / WEIGHTS) != blob.sha256
+            or not (final / METADATA).is_file() or (final / METADATA).read_bytes() != blob.metadata):
         tmp = Path(tempfile.mkdtemp(prefix=".vkbd-policy-", dir=final.parent))
         (tmp / METADATA).write_bytes(blob.metadata)
         (tmp / WEIGHTS).write_bytes(blob.weights)
@@ -76,7 +81,7 @@ def materialize_policy(blob: PolicyBlob) -> Path:
             for f in tmp.iterdir():
                 f.unlink()
             tmp.rmdir()
-    _POLICY_DIRS[blob.sha256] = final
+    _POLICY_DIRS[key] = final
     return final
 
 
