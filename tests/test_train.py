@@ -284,6 +284,8 @@ def test_a_held_start_reaches_the_task_and_is_recorded_only_when_held():
     assert TrainConfig().task(2).start_motor == "rest"  # what the shipped policies trained with
     for stage in (1, 2):
         assert TrainConfig(start_motor="hold").task(stage).start_motor == "hold"
+    held_late = TrainConfig(start_motor="hold", start_motor_stages=[2])
+    assert held_late.task(1).start_motor == "rest" and held_late.task(2).start_motor == "hold"
     records = {}
     for start in ("rest", "hold"):
         cfg = TrainConfig(start_motor=start)
@@ -335,6 +337,8 @@ def test_the_critics_bound_is_the_largest_return_of_the_episode():
     (("--reset-spread-stages", "3"), "--reset-spread-stages"),
     (("--episode-end", "relase"), "--episode-end: input should be 'press', 'release' or 'phrase'"),
     (("--start-motor", "held"), "--start-motor: input should be 'rest' or 'hold'"),
+    (("--start-motor-stages", "x"), "--start-motor-stages: expected 1, 2 or 1,2"),
+    (("--start-motor-stages", "3"), "--start-motor-stages"),
     (("--noise-interval", "0"), "--noise-interval must be positive"),
     (("--batch-size", "0"), "--batch-size must be positive"),
     (("--critic-warmup", "-1"), "--critic-warmup must be non-negative"),

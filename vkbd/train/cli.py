@@ -170,14 +170,14 @@ def _steps(text: str | None) -> dict[int, int] | None:
     return {1: counts[0], 2: counts[-1]}
 
 
-def _stage_list(text: str | None) -> list[int] | None:
+def _stage_list(text: str | None, option: str) -> list[int] | None:
     """--reset-spread-stages 1,2 -> [1, 2] (which stages exist is TrainConfig's check)."""
     if text is None:
         return None
     try:
         return sorted({int(part) for part in text.split(",")})
     except ValueError:
-        raise VkbdError(f"--reset-spread-stages: expected 1, 2 or 1,2, got {text!r}") from None
+        raise VkbdError(f"{option}: expected 1, 2 or 1,2, got {text!r}") from None
 
 
 def train_command(
@@ -204,6 +204,7 @@ def train_command(
     reset_spread_stages: Optional[str] = typer.Option(None, "--reset-spread-stages", help="the stages whose phrases may start spread: 1, 2 or 1,2 (default {reset_spread_stages})"),
     episode_end: Optional[str] = typer.Option(None, "--episode-end", help="stage 2: what ends an episode: press (the paper), release (the fingertip armed again after a press) or phrase (a press within a phrase is not terminal); default {episode_end}"),
     start_motor: Optional[str] = typer.Option(None, "--start-motor", help="motors at a phrase start: rest (the arm starts falling) or hold (holding the start posture against gravity); default {start_motor}"),
+    start_motor_stages: Optional[str] = typer.Option(None, "--start-motor-stages", help="the stages whose phrases start with --start-motor: 1, 2 or 1,2; the others start at rest (default {start_motor_stages})"),
     hidden: Optional[str] = typer.Option(None, "--hidden", help="hidden layer widths of actor and critics, e.g. 128,128 (default {hidden})"),
     batch_size: Optional[int] = typer.Option(None, "--batch-size", help="SAC minibatch size (default {batch_size})"),
     lab: bool = typer.Option(False, "--lab", help="train on the pointing lab (reciprocal taps between two round targets) instead of typing"),
@@ -229,7 +230,7 @@ def train_command(
         "reward_step": reward_step, "n_envs": n_envs, "gradient_steps": gradient_steps,
         "learning_rate": learning_rate, "gamma": gamma, "ent_coef_init": ent_coef,
         "critic_warmup_steps": critic_warmup, "torch_threads": threads, "checkpoint_every_s": checkpoint_every,
-        "reset_spread": reset_spread, "reset_spread_stages": _stage_list(reset_spread_stages), "episode_end": episode_end, "start_motor": start_motor, "hidden": _widths(hidden), "batch_size": batch_size, "lab": lab or None,
+        "reset_spread": reset_spread, "reset_spread_stages": _stage_list(reset_spread_stages, "--reset-spread-stages"), "episode_end": episode_end, "start_motor": start_motor, "start_motor_stages": _stage_list(start_motor_stages, "--start-motor-stages"), "hidden": _widths(hidden), "batch_size": batch_size, "lab": lab or None,
         "snapshot_eval_phrases": snapshot_eval,
     }
     given = {k: v for k, v in options.items() if v is not None}

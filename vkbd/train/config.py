@@ -43,6 +43,8 @@ class TrainConfig(BaseModel):
     episode_end: Literal["press", "release", "phrase"] = "press"
     # the motors at a phrase start: at rest (the arm falls) or holding the posture (docs/decisions.md)
     start_motor: Literal["rest", "hold"] = "rest"
+    # the stages whose phrases start so (the others at rest): stage 1's reach is helped by the fall
+    start_motor_stages: list[Literal[1, 2]] = [1, 2]
     obs_layout: ObsLayout = "v2"
     # keyboard geometry per phrase: (pitch, key size) scales of the layout (docs/training.md)
     keyboard_scales: tuple[tuple[float, float], ...] = TRAINING_KEYBOARDS
@@ -79,4 +81,5 @@ class TrainConfig(BaseModel):
         return TaskConfig(stage=stage, noise=self.noise_model(), reward_step=self.reward_step,
                           obs_layout=self.obs_layout, keyboard_scales=self.keyboard_scales,
                           reset_spread=self.reset_spread if stage in self.reset_spread_stages else 0.0,
-                          count_misses=self.lab, episode_end=self.episode_end, start_motor=self.start_motor)
+                          count_misses=self.lab, episode_end=self.episode_end,
+                          start_motor=self.start_motor if stage in self.start_motor_stages else "rest")
