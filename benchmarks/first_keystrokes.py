@@ -12,7 +12,6 @@ starts a phrase falling lands its first touches under the start.
 from __future__ import annotations
 
 import argparse
-import sys
 
 import pandas as pd
 
@@ -43,7 +42,6 @@ def main(argv: list[str] | None = None) -> None:
         print("  errors:            " + " ".join(f"{100 * m:5.1f}%" for m in table["mean"]))
         print("  touches:           " + " ".join(f"{int(n):>6}" for n in table["count"]))
         print(" ".join(f"{k}={100 * v:.1f}%" for k, v in rates.items()))
-    sys.stdout.flush()
 
 
 if __name__ == "__main__":
