@@ -11,6 +11,7 @@ from typer.testing import CliRunner
 from conftest import ROOT, run_cli
 from vkbd.env.curriculum import Curriculum, stage1_curriculum
 from vkbd.errors import VkbdError
+from vkbd.layout.io import default_layout
 from vkbd.policy.io import load_policy
 from vkbd.train import sac
 from vkbd.train.checkpoint import RunLock, checkpoint_dir, read_state
@@ -296,6 +297,17 @@ def test_a_held_start_reaches_the_task_and_is_recorded_only_when_held():
     assert records["hold"]["start_motor"] == "hold"
 
 
+def test_passage_lengths_reach_the_stage_2_stimuli():
+    from vkbd.env.typing_env import make_stimuli
+
+    assert TrainConfig().task(2).passage_chars == (20, 100)  # the paper's, the shipped policies'
+    task = TrainConfig(passage_chars=(9, 20)).task(2)
+    stimuli = make_stimuli(default_layout(), 2, None, task.passage_chars)
+    rng = np.random.default_rng(0)
+    lengths = [len(stimuli.sample(rng).keys) for _ in range(300)]
+    assert 7 <= min(lengths) and max(lengths) <= 20 and np.mean(lengths) < 16
+
+
 def test_episode_end_reaches_the_task():
     from vkbd.train.config import TrainConfig
 
@@ -339,6 +351,9 @@ def test_the_critics_bound_is_the_largest_return_of_the_episode():
     (("--start-motor", "held"), "--start-motor: input should be 'rest' or 'hold'"),
     (("--start-motor-stages", "x"), "--start-motor-stages: expected 1, 2 or 1,2"),
     (("--start-motor-stages", "3"), "--start-motor-stages"),
+    (("--passage-chars", "20"), "--passage-chars: expected MIN,MAX"),
+    (("--passage-chars", "30,9"), "--passage-chars: expected MIN <= MAX"),
+    (("--passage-chars", "0,9"), "--passage-chars"),
     (("--noise-interval", "0"), "--noise-interval must be positive"),
     (("--batch-size", "0"), "--batch-size must be positive"),
     (("--critic-warmup", "-1"), "--critic-warmup must be non-negative"),

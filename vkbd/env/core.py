@@ -16,7 +16,7 @@ from typing import Literal
 
 import mujoco
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from vkbd.env.curriculum import Curriculum
 from vkbd.env.noise import HeldNoise, MotorNoise
@@ -66,10 +66,20 @@ class TaskConfig(BaseModel):
         "armed again after a press, the next target already shown, so what the arm does after a press "
         "costs time in the episode that made it; phrase: a press within a phrase is not terminal, so the "
         "value of what follows a press (the next characters) reaches back to it"))
+    passage_chars: tuple[int, int] = Field((20, 100), description=(
+        "stage 2: the length range (characters) of the corpus passages typed from one start; the paper's "
+        "20-100, or a simulated hand's share of a phrase, so that phrase starts come as often as in use"))
     obs_layout: ObsLayout = "v2"
     # Keyboard geometries drawn per phrase, as (pitch scale, key size scale) pairs relative to the layout:
     # key centres scale by the first, key outlines by the second. ((1, 1),): the layout as it is.
     keyboard_scales: tuple[tuple[float, float], ...] = ((1.0, 1.0),)
+
+    @field_validator("passage_chars")
+    @classmethod
+    def _passage_range(cls, v: tuple[int, int]) -> tuple[int, int]:
+        if not 1 <= v[0] <= v[1]:
+            raise ValueError(f"expected 1 <= MIN <= MAX, got {v[0]},{v[1]}")
+        return v
 
     def make_task(self) -> ReachTask | HitTask:
         if self.stage == 1:

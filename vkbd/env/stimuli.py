@@ -49,7 +49,7 @@ class RandomKeys:
 
 
 class CorpusPassages:
-    """Stage 2: 20-100 character passages of a corpus, starting at a word."""
+    """Stage 2: passages of a corpus (by default 20-100 characters, the paper's), starting at a word."""
 
     def __init__(self, layout: Layout, text: str, length=(20, 100)):
         self.text = text

@@ -77,15 +77,15 @@ def make_curriculum(layout: Layout, stage: int) -> Curriculum:
     return Curriculum(cfg)
 
 
-def make_stimuli(layout: Layout, stage: int, corpus: str | None = None):
+def make_stimuli(layout: Layout, stage: int, corpus: str | None = None, passage_chars=(20, 100)):
     if stage == 1:
         return RandomKeys(layout)
-    return CorpusPassages(layout, load_corpus(corpus, layout))
+    return CorpusPassages(layout, load_corpus(corpus, layout), length=tuple(passage_chars))
 
 
 def make_batch(layout: Layout, condition: str, n: int, task: TaskConfig, corpus: str | None = None,
                curriculum: Curriculum | None = None, seed: int = 0, arm=None) -> TypingBatch:
-    return TypingBatch(layout, condition, n, task, make_stimuli(layout, task.stage, corpus),
+    return TypingBatch(layout, condition, n, task, make_stimuli(layout, task.stage, corpus, task.passage_chars),
                        curriculum or make_curriculum(layout, task.stage), seed=seed, arm=arm)
 
 

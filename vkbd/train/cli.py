@@ -205,6 +205,7 @@ def train_command(
     episode_end: Optional[str] = typer.Option(None, "--episode-end", help="stage 2: what ends an episode: press (the paper), release (the fingertip armed again after a press) or phrase (a press within a phrase is not terminal); default {episode_end}"),
     start_motor: Optional[str] = typer.Option(None, "--start-motor", help="motors at a phrase start: rest (the arm starts falling) or hold (holding the start posture against gravity); default {start_motor}"),
     start_motor_stages: Optional[str] = typer.Option(None, "--start-motor-stages", help="the stages whose phrases start with --start-motor: 1, 2 or 1,2; the others start at rest (default {start_motor_stages})"),
+    passage_chars: Optional[str] = typer.Option(None, "--passage-chars", help="stage-2 passage lengths in characters, MIN,MAX (default {passage_chars}: the paper's)"),
     hidden: Optional[str] = typer.Option(None, "--hidden", help="hidden layer widths of actor and critics, e.g. 128,128 (default {hidden})"),
     batch_size: Optional[int] = typer.Option(None, "--batch-size", help="SAC minibatch size (default {batch_size})"),
     lab: bool = typer.Option(False, "--lab", help="train on the pointing lab (reciprocal taps between two round targets) instead of typing"),
@@ -230,7 +231,7 @@ def train_command(
         "reward_step": reward_step, "n_envs": n_envs, "gradient_steps": gradient_steps,
         "learning_rate": learning_rate, "gamma": gamma, "ent_coef_init": ent_coef,
         "critic_warmup_steps": critic_warmup, "torch_threads": threads, "checkpoint_every_s": checkpoint_every,
-        "reset_spread": reset_spread, "reset_spread_stages": _stage_list(reset_spread_stages, "--reset-spread-stages"), "episode_end": episode_end, "start_motor": start_motor, "start_motor_stages": _stage_list(start_motor_stages, "--start-motor-stages"), "hidden": _widths(hidden), "batch_size": batch_size, "lab": lab or None,
+        "reset_spread": reset_spread, "reset_spread_stages": _stage_list(reset_spread_stages, "--reset-spread-stages"), "episode_end": episode_end, "start_motor": start_motor, "start_motor_stages": _stage_list(start_motor_stages, "--start-motor-stages"), "passage_chars": _passage_chars(passage_chars), "hidden": _widths(hidden), "batch_size": batch_size, "lab": lab or None,
         "snapshot_eval_phrases": snapshot_eval,
     }
     given = {k: v for k, v in options.items() if v is not None}
@@ -263,6 +264,13 @@ def train_command(
         typer.echo(f"{cfg.condition} stage {s}: {done.steps} steps, tolerance {done.tolerance_m * 1000:.1f} mm, "
                    f"success {done.success_rate:.1%}, {done.wall_s or 0:.0f} s")
     typer.echo(f"policy: {chosen}" + (f" (copied to {export})" if export else ""))
+
+
+def _passage_chars(text: str | None) -> list[int] | None:
+    """--passage-chars 9,20 -> [9, 20] (that MIN <= MAX is TrainConfig's check)."""
+    if text is None:
+        return None
+    return _int_list(text, (2,), f"--passage-chars: expected MIN,MAX such as 9,20, got {text!r}")
 
 
 def _widths(hidden: str | None) -> list[int] | None:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, PositiveInt
+from pydantic import BaseModel, ConfigDict, Field, PositiveInt, field_validator
 
 from vkbd.env.core import ObsLayout, TaskConfig
 from vkbd.env.noise import MotorNoise
@@ -45,6 +45,8 @@ class TrainConfig(BaseModel):
     start_motor: Literal["rest", "hold"] = "rest"
     # the stages whose phrases start so (the others at rest): stage 1's reach is helped by the fall
     start_motor_stages: list[Literal[1, 2]] = [1, 2]
+    # stage-2 passage lengths (characters): the paper's 20-100; a simulated hand types about 9-20 (docs/decisions.md)
+    passage_chars: tuple[PositiveInt, PositiveInt] = (20, 100)
     obs_layout: ObsLayout = "v2"
     # keyboard geometry per phrase: (pitch, key size) scales of the layout (docs/training.md)
     keyboard_scales: tuple[tuple[float, float], ...] = TRAINING_KEYBOARDS
@@ -74,6 +76,13 @@ class TrainConfig(BaseModel):
     snapshot_eval_phrases: int = Field(0, ge=0, le=30)
     snapshot_eval_every_steps: int = Field(50_000, gt=0)  # ... and score one at least this often
 
+    @field_validator("passage_chars")
+    @classmethod
+    def _passage_range(cls, v: tuple[int, int]) -> tuple[int, int]:
+        if v[0] > v[1]:
+            raise ValueError("expected MIN <= MAX")
+        return v
+
     def noise_model(self) -> MotorNoise:
         return self.noise or MotorNoise.for_actuator(self.arm.motor.actuator, control_dt_s=0.02)
 
@@ -81,5 +90,5 @@ class TrainConfig(BaseModel):
         return TaskConfig(stage=stage, noise=self.noise_model(), reward_step=self.reward_step,
                           obs_layout=self.obs_layout, keyboard_scales=self.keyboard_scales,
                           reset_spread=self.reset_spread if stage in self.reset_spread_stages else 0.0,
-                          count_misses=self.lab, episode_end=self.episode_end,
+                          count_misses=self.lab, episode_end=self.episode_end, passage_chars=self.passage_chars,
                           start_motor=self.start_motor if stage in self.start_motor_stages else "rest")
