@@ -6,7 +6,8 @@ Reads `vkbd simulate` traces; for each file prints, per hand's n-th touch of a p
 the share of touches on another key than intended and the count, then the last line
 `first=… second=… later=…` (error rates of each hand's first, second and later touches).
 A person's first keystroke is slower (the metrics do not time it) but not less accurate; an arm that
-starts a phrase falling lands its first touches under the start.
+starts a phrase in another posture than it types in misses its first keystrokes
+(`benchmarks/start_state.py`).
 """
 
 from __future__ import annotations

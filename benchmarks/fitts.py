@@ -38,8 +38,9 @@ def tap(policy, layout, arms: int, taps: int, seed: int):
     seq = np.array([i % 2 for i in range(taps)])  # a b a b ...
     seeds = {RIGHT: [job_seed(seed, 0, a, RIGHT) for a in range(arms)], LEFT: []}
     paths: dict = {}
+    # no lead-in press: the first two taps of each sequence, which are not judged, are its lead-in
     episodes = run_batches(layout, policy, {RIGHT: [seq] * arms, LEFT: []}, seeds, paths=paths,
-                           count_misses=True)[RIGHT]
+                           count_misses=True, lead_in=0)[RIGHT]
     times, errors, n, peaks, single = [], 0, 0, [], []
     dt = float(policy.metadata.get("control_dt_s", 0.02))  # the paths are sampled every control step
     for job, path in zip(episodes, paths[RIGHT]):

@@ -107,6 +107,34 @@ def test_a_phrase_does_not_depend_on_its_neighbours_batch_or_workers(random_poli
     pd.testing.assert_frame_equal(first[cols], alone[cols])
 
 
+@pytest.mark.parametrize("condition", ["mid-air", "surface"])
+def test_a_hand_types_its_first_character_after_an_unrecorded_press_at_the_keyboards_centre(condition):
+    """The lead-in press: each job starts from the reset pose, presses the key under it, and only then
+    types its first character; that press is in no episode, path or progress count."""
+    from vkbd.paths import shipped_policy_dir
+    from vkbd.simulate.engine import LEAD_IN, job_seed, run_batches
+    from vkbd.simulate.hands import LEFT, RIGHT
+
+    assert LEAD_IN == 1
+    lay = default_layout()
+    policy = load_policy(shipped_policy_dir(condition), condition)
+    word = np.array([lay.labels.index(c) for c in "pin"])
+    jobs = {RIGHT: [word] * 4, LEFT: []}
+    seeds = {RIGHT: [job_seed(2, j, 0, RIGHT) for j in range(4)], LEFT: []}
+    typed, first = {}, {}
+    for lead in (0, 1):
+        paths, counted = {}, []
+        out = run_batches(lay, policy, jobs, seeds, paths=paths, lead_in=lead, on_chars=counted.append)
+        assert [len(job) for job in out[RIGHT]] == [3] * 4 and sum(counted) == 12
+        typed[lead] = [[(e.key, e.duration_s) for e in job] for job in out[RIGHT]]
+        first[lead] = np.array([p[0] for p in paths[RIGHT]])  # fingertip after the first control step
+    assert typed[0] != typed[1]
+    # from the reset pose (lead 0) the fingertip is still about 5 cm above the keys after 20 ms; after
+    # the lead-in it is where that press left it, at the keys (a first press lands within a few cm)
+    assert np.all(first[0][:, 2] > 0.03)
+    assert np.all(first[1][:, 2] < 0.025) and np.all(np.abs(first[1][:, :2]) < 0.08)
+
+
 def test_cli_bad_input(tmp_path, random_policy):
     phrases = tmp_path / "p.txt"
     phrases.write_text("hello\nWhat?\n")
@@ -191,7 +219,7 @@ def test_timeouts_and_stalls_are_counted_per_phrase():
 
 def test_cli_writes_both_tables_with_provenance(tmp_path, random_policy):
     phrases = tmp_path / "p.txt"
-    phrases.write_text("ab\n")
+    phrases.write_text("the quick brown fox\n")  # a random arm registers a third of the characters
     layout = ROOT / "layouts/compact-hex20.json"
     proc = run_cli("simulate", layout, phrases, "--policy", random_policy, "--workers", "1", "--seed", "3")
     assert proc.returncode == 0, proc.stderr

@@ -36,6 +36,10 @@ BETA = 141.28 / 170.0  # hand-alternating / same-hand IKI ratio for non-touch-ty
 CHUNK = 32  # (phrase, repeat) pairs per task
 MAX_SLOTS = 64  # arms per hand and batch
 POLICY_ROWS = 2 * MAX_SLOTS  # the policy always sees this many rows (padded): same shape, same arithmetic
+# Presses a hand makes before its share of a phrase, not recorded, on the key under its start (the keyboard's
+# centre): in a transcription session a phrase follows a press, so its first character starts from a hand
+# in its typing posture, not from the reset pose (docs/decisions.md, "A phrase follows a press")
+LEAD_IN = 1
 
 
 @dataclass(frozen=True)
@@ -86,9 +90,12 @@ def phrase_jobs(layout: Layout, phrases: list[str], hands: int, seed: int) -> tu
 
 def run_batches(layout: Layout, policy: LoadedPolicy, jobs: dict[str, list[np.ndarray]], seeds: dict[str, list],
                 paths: dict[str, list[list]] | None = None, count_misses: bool = False,
-                on_chars=None) -> dict[str, list[list[Episode]]]:
+                on_chars=None, lead_in: int = LEAD_IN) -> dict[str, list[list[Episode]]]:
     """Type every job of both hands, in the policy's condition; returns, per hand and job, one Episode per
     character.
+
+    Each job begins with `lead_in` presses of the key nearest the keyboard's centre, under the reset pose,
+    typed from there and left out of everything returned: episodes, paths and progress.
 
     `seeds[hand][j]` seeds job j's generator (`job_seed`). With `paths`, also appends each job's fingertip
     position (keyboard frame, x y z) every control step. `count_misses`: a press outside every key ends
@@ -102,13 +109,16 @@ def run_batches(layout: Layout, policy: LoadedPolicy, jobs: dict[str, list[np.nd
     batches: dict[str, TypingBatch] = {}
     results: dict[str, list[list[Episode]]] = {}
     arm = policy.arm()
+    lead = max(0, int(lead_in))
     for hand, seqs in jobs.items():
         results[hand] = [[None] * len(s) for s in seqs]  # type: ignore[list-item]
         if not seqs:
             continue
+        lead_keys = np.full(lead, int(layouts[hand].nearest_key(np.zeros(2))[0]), dtype=int)
+        typed = [np.concatenate([lead_keys, np.asarray(s, dtype=int)]) for s in seqs]
         # every job reseeds the slot that types it, so the batch's own seed never draws anything
         b = TypingBatch(layouts[hand], policy.condition, min(MAX_SLOTS, len(seqs)), task,
-                        JobQueue(seqs, seeds[hand]), _fixed_curriculum(tolerance), seed=0, arm=arm)
+                        JobQueue(typed, seeds[hand]), _fixed_curriculum(tolerance), seed=0, arm=arm)
         for i in range(b.n):
             b.begin_phrase(i)
         batches[hand] = b
@@ -133,20 +143,21 @@ def run_batches(layout: Layout, policy: LoadedPolicy, jobs: dict[str, list[np.nd
             a = actions[start:start + len(o)]
             start += len(o)
             serials = [s.serial for s in b.state]
+            leading = [s.pos < lead for s in b.state]
             _, term, trunc, infos, _ = b.step(a, active=active[hand])
             if paths is not None:
                 for i in np.flatnonzero(active[hand]):
-                    if b.state[i].serial != serials[i] or b.state[i].finished:
-                        continue  # the job ended this step and the arm was reset for the next one
+                    if b.state[i].serial != serials[i] or b.state[i].finished or leading[i]:
+                        continue  # the job ended this step and the arm was reset for the next one, or a lead-in
                     paths[hand][serials[i]].append(b.layout.to_keyboard(b.fingertip(i)).copy())
             for i in np.flatnonzero(term | trunc):
                 info = infos[i]
-                if "phrase_serial" not in info:
-                    continue  # physics restart (never expected with a trained policy)
+                if "phrase_serial" not in info or info["char_pos"] < lead:
+                    continue  # physics restart (never expected with a trained policy), or a lead-in press
                 hit = info.get("hit")
                 ep = Episode(hit.key if hit else -1, tuple(hit.xy) if hit else (math.nan, math.nan),
                              info["episode_s"])
-                results[hand][info["phrase_serial"]][info["char_pos"]] = ep
+                results[hand][info["phrase_serial"]][info["char_pos"] - lead] = ep
                 if on_chars:
                     on_chars(1)
     return results
