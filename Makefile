@@ -38,10 +38,10 @@ demo: $(STAMP)
 	$(VENV)/bin/vkbd simulate
 
 test: $(BROWSER_STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto
 
 test-all: $(BROWSER_STAMP)
-	$(PY) -m pytest -q --runslow
+	$(PY) -m pytest -q -n auto --runslow
 
 # Both shipped policies from nothing, both conditions at once (one core each); see docs/training.md.
 # Mid-air trains with the sources' noise interval, spread starts and phrase-long episodes; the surface
