@@ -88,6 +88,11 @@ def phrase_jobs(layout: Layout, phrases: list[str], hands: int, seed: int) -> tu
     return jobs, seeds
 
 
+def lead_in_keys(layout: Layout, lead_in: int = LEAD_IN) -> np.ndarray:
+    """The key indices a hand presses before its share of a phrase: the key nearest the keyboard's centre."""
+    return np.full(max(0, int(lead_in)), int(layout.nearest_key(np.zeros(2))[0]), dtype=int)
+
+
 def run_batches(layout: Layout, policy: LoadedPolicy, jobs: dict[str, list[np.ndarray]], seeds: dict[str, list],
                 paths: dict[str, list[list]] | None = None, count_misses: bool = False,
                 on_chars=None, lead_in: int = LEAD_IN) -> dict[str, list[list[Episode]]]:
@@ -114,7 +119,7 @@ def run_batches(layout: Layout, policy: LoadedPolicy, jobs: dict[str, list[np.nd
         results[hand] = [[None] * len(s) for s in seqs]  # type: ignore[list-item]
         if not seqs:
             continue
-        lead_keys = np.full(lead, int(layouts[hand].nearest_key(np.zeros(2))[0]), dtype=int)
+        lead_keys = lead_in_keys(layouts[hand], lead)
         typed = [np.concatenate([lead_keys, np.asarray(s, dtype=int)]) for s in seqs]
         # every job reseeds the slot that types it, so the batch's own seed never draws anything
         b = TypingBatch(layouts[hand], policy.condition, min(MAX_SLOTS, len(seqs)), task,

@@ -25,14 +25,15 @@ HIGHLIGHT_S = 0.15
 
 def render_phrase(layout: Layout, policy: LoadedPolicy, phrase: str, path: str | Path, seed: int = 0,
                   hands: int = 2, max_seconds: float = 60.0) -> Path:
-    """The policy typing `phrase` in its own condition."""
+    """The policy typing `phrase` in its own condition; each hand's lead-in press (`engine.LEAD_IN`) is
+    made before the first frame."""
     os.environ.setdefault("MUJOCO_GL", "egl")
     import imageio.v2 as imageio
     import mujoco
 
     from vkbd.env.core import TypingBatch
     from vkbd.env.stimuli import JobQueue
-    from vkbd.simulate.engine import _fixed_curriculum, policy_task
+    from vkbd.simulate.engine import LEAD_IN, _fixed_curriculum, lead_in_keys, policy_task
     from vkbd.simulate.hands import LEFT, RIGHT, plan_jobs
 
     task = policy_task(policy)
@@ -42,7 +43,8 @@ def render_phrase(layout: Layout, policy: LoadedPolicy, phrase: str, path: str |
         if hand == LEFT and hands == 1:
             continue
         job = plan.jobs.get(hand)
-        b = TypingBatch(lay, policy.condition, 1, task, JobQueue([job.keys] if job else []), _fixed_curriculum(0.0),
+        keys = [np.concatenate([lead_in_keys(lay), job.keys])] if job else []
+        b = TypingBatch(lay, policy.condition, 1, task, JobQueue(keys), _fixed_curriculum(0.0),
                         seed=seed, arm=policy.arm())
         if job:
             b.begin_phrase(0)
@@ -54,9 +56,14 @@ def render_phrase(layout: Layout, policy: LoadedPolicy, phrase: str, path: str |
         except Exception as exc:  # no GL context: say how to get one
             raise VkbdError(f"--video: cannot create an offscreen renderer ({exc}); install libegl1 libegl-mesa0 "
                             "libgl1-mesa-dri and set MUJOCO_GL=egl") from None
+    gen = torch.Generator().manual_seed(seed)
+    for b in sims.values():  # the lead-in presses, not filmed
+        for _ in range(LEAD_IN * (b.max_steps + 1)):
+            if b.state[0].sequence is None or b.state[0].finished or b.state[0].pos >= LEAD_IN:
+                break
+            b.step(policy.actor.act(torch.from_numpy(b.observe_all()), generator=gen).numpy())
     base_rgba = {h: b.model.geom_rgba.copy() for h, b in sims.items()}
     lit: dict[str, dict[int, int]] = {h: {} for h in sims}  # geom id -> frames left
-    gen = torch.Generator().manual_seed(seed)
     frames = []
     highlight = int(HIGHLIGHT_S * FPS)
 
