@@ -5,7 +5,7 @@
 Runs DIR/mid-air and DIR/surface (default: the shipped policies) on the same phrases (lower-cased, the
 MacKenzie & Soukoreff set when ../shared has it) and, for each character that timed out, records at the
 moment of the timeout: armed (may a press register), fingertip height above the keys, which arm bodies
-touch the keyboard, joints within 2 degrees of a limit, activations beyond 0.95 of the peak, the
+touch the keyboard, joints within 2 degrees of a limit (how many, and which), activations beyond 0.95 of the peak, the
 fingertip's distance to the target, and the key typed before; and, for every press, how far the fingertip
 goes past the key plane in the 200 ms after it. Prints one summary per condition; the
 last line per condition is `stalled_chars=... stalled_phrases=...`.
@@ -99,6 +99,8 @@ def instrument(records: list) -> None:
                 height_mm=height_mm(self, i),
                 touching=kb.keypad.touching(d), touching_bodies=touching_bodies(kb.model, d, kb.keypad),
                 at_limit=int(np.sum((q - lo < LIMIT_MARGIN_RAD) | (hi - q < LIMIT_MARGIN_RAD))),
+                limit_joints=[name for name, at in zip(C.JOINT_NAMES, (q - lo < LIMIT_MARGIN_RAD) |
+                                                         (hi - q < LIMIT_MARGIN_RAD)) if at],
                 saturated=int(np.sum(np.abs(self.activation[i]) > 0.95)),
                 distance_mm=1000 * float(np.linalg.norm(kb.reach_pos[self.target(i)] - tip)),
                 previous=self.layout.keys[int(s.sequence[s.pos - 1])].label if s.pos > 0 else "(start)"))
@@ -137,6 +139,9 @@ def measure(condition: str, phrases: list[str], hands: int, seed: int, policies:
         bodies = Counter(b for r in records for b in r["touching_bodies"])
         print("   arm bodies touching the keyboard (share of stalled characters): " + (", ".join(
             f"{b} {n / len(records):.0%}" for b, n in bodies.most_common(6)) or "none"))
+        joints = Counter(j for r in records for j in r["limit_joints"])
+        print("   joints within 2 degrees of a limit (share of stalled characters): " + (", ".join(
+            f"{j} {n / len(records):.0%}" for j, n in joints.most_common(7)) or "none"))
         print(f"   highest fingertip during a timed-out character: {np.median(stall_peaks):.0f} mm (median; "
               f"armed again above {1000 * LIFT_OFF_M:.0f} mm)")
         prev = Counter(r["previous"] for r in first.values())
