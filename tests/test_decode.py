@@ -11,8 +11,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from vkbd.decode.decoder import (Decoder, DecoderParams, SearchConfig, cer, levenshtein, search_word,
-                                 search_word_reference, touch_loglik, _Scratch)
+from vkbd.decode.decoder import (POSSESSIVE_LOGPROB, Decoder, DecoderParams, SearchConfig, cer, levenshtein,
+                                 search_word, search_word_reference, touch_loglik, _Scratch)
 from vkbd.decode.lexicon import cached_lexicon, compile_lexicon
 from vkbd.decode.synthetic import SyntheticConfig, synthesize
 from vkbd.decode.traces import load_phrases
@@ -387,6 +387,19 @@ def test_contractions_and_possessives_decode(decoder):
 def test_possessive_of_any_word_or_name(decoder):
     assert decode_text(decoder, "janet's dog barks") == "janet's dog barks"
     assert decode_text(decoder, "the teapot's lid") == "the teapot's lid"
+
+
+def test_plural_possessives_decode_and_unlisted_possessives_stay_rare(decoder):
+    assert "kids'" not in decoder.word_set and "kids" in decoder.word_set
+    assert decode_text(decoder, "the kids' shoes are by the door") == "the kids' shoes are by the door"
+    # a possessive the lexicon does not list is no more probable than its rarest word, however common
+    # the word itself
+    cap = decoder.unlisted_cap()
+    assert cap == min(decoder.lms.word.logprob((), w) for w in decoder.words)
+    unlisted = [w for w in decoder.words if w.isalpha() and w + "'s" not in decoder.word_set]
+    common = max(unlisted, key=lambda w: decoder.lms.word.logprob((), w))
+    assert decoder.lms.word.logprob((), common) + POSSESSIVE_LOGPROB > cap
+    assert decoder.word_logprob((), common + "'s", DecoderParams()) == cap
 
 
 def test_name_typed_on_its_keys_survives(decoder):

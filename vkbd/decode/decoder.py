@@ -281,6 +281,7 @@ def search_word_reference(lex: Lexicon, E: np.ndarray, params: DecoderParams, cf
 
 
 POSSESSIVE = "'s"
+PLURAL_POSSESSIVE = "'"  # after a plural's s: "kids'"
 # ln P(a word is followed by the possessive 's): 1 %, the share of "X's" among X and X's in
 # wordfreq's English list for words whose possessive it lists (docs/decoder.md).
 POSSESSIVE_LOGPROB = math.log(0.01)
@@ -319,6 +320,7 @@ class Decoder:
         self._clm_cache: dict[str, float] = {}
         li = keymap.letter_index
         self._poss_keys = (li["'"], li["s"]) if "'" in li and "s" in li else None
+        self._unlisted_cap: float | None = None
 
     # --- preparation (parameter independent) --------------------------------------------------------
     def prepare(self, group: tuple, stimulus: str, xy_m: np.ndarray) -> PreparedPhrase:
@@ -350,13 +352,23 @@ class Decoder:
         if w in self.word_set:
             v = self.lms.word.logprob(ctx, w)
         elif w.endswith(POSSESSIVE) and w[:-2] in self.word_set:
-            v = self.lms.word.logprob(ctx, w[:-2]) + POSSESSIVE_LOGPROB
+            v = min(self.lms.word.logprob(ctx, w[:-2]) + POSSESSIVE_LOGPROB, self.unlisted_cap())
+        elif w.endswith("s" + PLURAL_POSSESSIVE) and w[:-1] in self.word_set:
+            v = min(self.lms.word.logprob(ctx, w[:-1]) + POSSESSIVE_LOGPROB, self.unlisted_cap())
         else:
             v = None
         if len(self._wlm_cache) > 200_000:
             self._wlm_cache.clear()
         self._wlm_cache[key] = v
         return v
+
+    def unlisted_cap(self) -> float:
+        """ln P of the lexicon's rarest word: a possessive the lexicon does not list is no more probable
+        (the default lexicon keeps every wordfreq word above a frequency, possessives included), so a
+        common word's productive possessive ("be's") cannot outscore a listed word ("he's")."""
+        if self._unlisted_cap is None:
+            self._unlisted_cap = min(self.lms.word.logprob((), w) for w in self.words)
+        return self._unlisted_cap
 
     def _char_lp(self, w: str) -> float:
         v = self._clm_cache.get(w)
@@ -398,6 +410,13 @@ class Decoder:
                 for b, s in zip(base, bscores.tolist()):
                     w = b + POSSESSIVE
                     if s + tail > out.get(w, -math.inf):
+                        out[w] = s + tail
+            if E[-1, ia] >= E[-1].max() - gate:  # a plural's possessive: the touches before end in s
+                tail = float(E[-1, ia])
+                base, bscores = self._search(E[:-1], params)
+                for b, s in zip(base, bscores.tolist()):
+                    w = b + PLURAL_POSSESSIVE
+                    if b.endswith("s") and s + tail > out.get(w, -math.inf):
                         out[w] = s + tail
         return out
 
