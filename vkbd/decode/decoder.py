@@ -287,6 +287,15 @@ PLURAL_POSSESSIVE = "'"  # after a plural's s: "kids'"
 POSSESSIVE_LOGPROB = math.log(0.01)
 
 
+def _possessed(w: str) -> str | None:
+    """The word a possessive is of ("janet's" -> "janet", "kids'" -> "kids"); None for any other word."""
+    if w.endswith(POSSESSIVE):
+        return w[:-len(POSSESSIVE)]
+    if w.endswith("s" + PLURAL_POSSESSIVE):
+        return w[:-len(PLURAL_POSSESSIVE)]
+    return None
+
+
 @dataclass
 class _Hyp:
     """A partial phrase: its score, text pieces and the words the word LM sees as context."""
@@ -345,16 +354,14 @@ class Decoder:
 
     # --- language scores -------------------------------------------------------------------------
     def _lexicon_lp(self, ctx: tuple[str, ...], w: str) -> float | None:
-        """ln P_w(w | ctx) for a lexicon word or a lexicon word + possessive 's; None outside it."""
+        """ln P_w(w | ctx) for a lexicon word or the possessive of one (`_possessed`); None outside it."""
         key = ctx + (w,)
         if key in self._wlm_cache:
             return self._wlm_cache[key]
         if w in self.word_set:
             v = self.lms.word.logprob(ctx, w)
-        elif w.endswith(POSSESSIVE) and w[:-2] in self.word_set:
-            v = min(self.lms.word.logprob(ctx, w[:-2]) + POSSESSIVE_LOGPROB, self.unlisted_cap())
-        elif w.endswith("s" + PLURAL_POSSESSIVE) and w[:-1] in self.word_set:
-            v = min(self.lms.word.logprob(ctx, w[:-1]) + POSSESSIVE_LOGPROB, self.unlisted_cap())
+        elif (base := _possessed(w)) in self.word_set:
+            v = min(self.lms.word.logprob(ctx, base) + POSSESSIVE_LOGPROB, self.unlisted_cap())
         else:
             v = None
         if len(self._wlm_cache) > 200_000:
@@ -405,20 +412,20 @@ class Decoder:
             ia, js = self._poss_keys
             gate = self.cfg.possessive_gate
             if E[-2, ia] >= E[-2].max() - gate and E[-1, js] >= E[-1].max() - gate:
-                tail = float(E[-2, ia] + E[-1, js])
-                base, bscores = self._search(E[:-2], params)
-                for b, s in zip(base, bscores.tolist()):
-                    w = b + POSSESSIVE
-                    if s + tail > out.get(w, -math.inf):
-                        out[w] = s + tail
+                self._add_possessives(out, E[:-2], float(E[-2, ia] + E[-1, js]), POSSESSIVE, params)
             if E[-1, ia] >= E[-1].max() - gate:  # a plural's possessive: the touches before end in s
-                tail = float(E[-1, ia])
-                base, bscores = self._search(E[:-1], params)
-                for b, s in zip(base, bscores.tolist()):
-                    w = b + PLURAL_POSSESSIVE
-                    if b.endswith("s") and s + tail > out.get(w, -math.inf):
-                        out[w] = s + tail
+                self._add_possessives(out, E[:-1], float(E[-1, ia]), PLURAL_POSSESSIVE, params)
         return out
+
+    def _add_possessives(self, out: dict[str, float], E: np.ndarray, tail: float, suffix: str,
+                         params: DecoderParams) -> None:
+        """The n-best words of the touches E + `suffix` (a plural's `'` only after an s), scored with
+        the suffix's touches `tail`, where they beat what `out` holds."""
+        base, scores = self._search(E, params)
+        for b, s in zip(base, scores.tolist()):
+            w = b + suffix
+            if (suffix == POSSESSIVE or b.endswith("s")) and s + tail > out.get(w, -math.inf):
+                out[w] = s + tail
 
     # --- the phrase ------------------------------------------------------------------------------
     def _steps(self, ph: PreparedPhrase, t: int, a: int, E: list[np.ndarray], S: list[np.ndarray],

@@ -36,6 +36,15 @@ QVEL_SCALE = 0.1  # joint velocities (rad/s) are multiplied by this in the obser
 HALF_EXTENT_SCALE = 10.0  # target half-extents (m) are multiplied by this in the observation
 
 
+def check_passage_chars(v: tuple[int, int]) -> tuple[int, int]:
+    """A (MIN, MAX) passage length range: 1 <= MIN <= MAX."""
+    if v[0] < 1:
+        raise ValueError("expected MIN >= 1")
+    if v[0] > v[1]:
+        raise ValueError("expected MIN <= MAX")
+    return v
+
+
 class TaskConfig(BaseModel):
     """Everything that defines the MDP apart from the layout and the arm."""
 
@@ -74,12 +83,7 @@ class TaskConfig(BaseModel):
     # key centres scale by the first, key outlines by the second. ((1, 1),): the layout as it is.
     keyboard_scales: tuple[tuple[float, float], ...] = ((1.0, 1.0),)
 
-    @field_validator("passage_chars")
-    @classmethod
-    def _passage_range(cls, v: tuple[int, int]) -> tuple[int, int]:
-        if not 1 <= v[0] <= v[1]:
-            raise ValueError(f"expected 1 <= MIN <= MAX, got {v[0]},{v[1]}")
-        return v
+    _passage_range = field_validator("passage_chars")(lambda cls, v: check_passage_chars(v))
 
     def make_task(self) -> ReachTask | HitTask:
         if self.stage == 1:

@@ -114,7 +114,7 @@ def run_batches(layout: Layout, policy: LoadedPolicy, jobs: dict[str, list[np.nd
     batches: dict[str, TypingBatch] = {}
     results: dict[str, list[list[Episode]]] = {}
     arm = policy.arm()
-    lead = max(0, int(lead_in))
+    lead = max(0, int(lead_in))  # lead_in_keys(layout, lead) has this many keys
     for hand, seqs in jobs.items():
         results[hand] = [[None] * len(s) for s in seqs]  # type: ignore[list-item]
         if not seqs:
@@ -147,8 +147,9 @@ def run_batches(layout: Layout, policy: LoadedPolicy, jobs: dict[str, list[np.nd
         for (hand, b), o in zip(batches.items(), obs):
             a = actions[start:start + len(o)]
             start += len(o)
-            serials = [s.serial for s in b.state]
-            leading = [s.pos < lead for s in b.state]
+            if paths is not None:
+                serials = [s.serial for s in b.state]
+                leading = [s.pos < lead for s in b.state]
             _, term, trunc, infos, _ = b.step(a, active=active[hand])
             if paths is not None:
                 for i in np.flatnonzero(active[hand]):

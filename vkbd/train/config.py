@@ -10,7 +10,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, PositiveInt, field_validator
 
-from vkbd.env.core import ObsLayout, TaskConfig
+from vkbd.env.core import ObsLayout, TaskConfig, check_passage_chars
 from vkbd.env.noise import MotorNoise
 from vkbd.model.arm import ArmConfig
 
@@ -76,12 +76,7 @@ class TrainConfig(BaseModel):
     snapshot_eval_phrases: int = Field(0, ge=0, le=30)
     snapshot_eval_every_steps: int = Field(50_000, gt=0)  # ... and score one at least this often
 
-    @field_validator("passage_chars")
-    @classmethod
-    def _passage_range(cls, v: tuple[int, int]) -> tuple[int, int]:
-        if v[0] > v[1]:
-            raise ValueError("expected MIN <= MAX")
-        return v
+    _passage_range = field_validator("passage_chars")(lambda cls, v: check_passage_chars(v))
 
     def noise_model(self) -> MotorNoise:
         return self.noise or MotorNoise.for_actuator(self.arm.motor.actuator, control_dt_s=0.02)
