@@ -3,7 +3,8 @@
 # trained from nothing on the lab (`vkbd train --lab`, mid-air, 128x128 networks, two variants at a time,
 # one core each), then tapped by benchmarks/fitts.py; prints one summary line per variant at the end.
 # Usage: bash benchmarks/pointing_ablation.sh [OUT_DIR] [STEPS] [VARIANT ...]
-# STEPS per stage (default 250000; about 10 minutes a variant). Variants (default: all):
+# STEPS per stage (default 250000; about 10 minutes a variant). TRAIN_FLAGS adds options to every
+# variant's training, e.g. TRAIN_FLAGS="--algorithm crossq --learning-rate 1e-3". Variants (default: all):
 #   vr-20ms   fingertip presses on the drawn target, noise drawn once per 20 ms control step
 #   vr-2ms    the same, noise drawn every 2 ms physics step (what the shipped policies trained with)
 #   vr-40ms   the same, noise held 40 ms (sim-mpc's control step)
@@ -26,7 +27,7 @@ for name, press in (("vr", {"bodies": "fingertip"}), ("paper", {"bodies": "arm",
 EOF2
 layout_of() { echo "$OUT/${1%%-*}-press.json"; }
 flags() {
-  local common="--hidden 128,128 --reset-spread 0 --layout $(layout_of "$1")"
+  local common="--hidden 128,128 --reset-spread 0 --layout $(layout_of "$1") ${TRAIN_FLAGS:-}"
   case "$1" in
     vr-20ms) echo "$common --noise-interval 0.02" ;;
     vr-2ms|paper-2ms) echo "$common --noise-interval 0.002" ;;

@@ -368,6 +368,8 @@ def test_the_critics_bound_is_the_largest_return_of_the_episode():
     (("--hidden", "128"), "--hidden"),
     (("--hidden", "a,b"), "--hidden"),
     (("--hidden", "0,128"), "--hidden must be positive"),
+    (("--critic-hidden", "256"), "--critic-hidden: expected two positive widths"),
+    (("--algorithm", "ppo"), "--algorithm"),
     (("--reset-spread", "1.5"), "--reset-spread"),
     (("--reset-spread-stages", "3"), "--reset-spread-stages"),
     (("--episode-end", "relase"), "--episode-end: input should be 'press', 'release' or 'phrase'"),
@@ -545,3 +547,52 @@ def test_sb3_internals_are_touched_in_sb3_compat_only():
             for n, line in enumerate(p.read_text(encoding="utf-8").splitlines(), 1)
             if re.search(r"\bmodel\._|\._update_features_extractor|\._last_obs|\._n_updates", line)]
     assert uses == []
+
+
+def test_crossq_trains_resumes_and_exports_the_actor_it_acted_with(tmp_path, monkeypatch):
+    """CrossQ's actor normalises each layer's input (batch renormalisation); the export folds that into
+    the plain actor, which must give the actions CrossQ's own actor gives at inference."""
+    import torch
+
+    from vkbd.policy.actor import Actor, actor_state_from_sb3
+
+    cfg = _interrupted_run(tmp_path, monkeypatch, algorithm="crossq", hidden=(32, 32), critic_hidden=(48, 48))
+    Run(cfg, resume=True).execute()
+    assert read_state(tmp_path / "run")["stage_done"]["2"]["steps"] == 800
+    pol = load_policy(tmp_path / "run" / "policy", "mid-air")
+    assert pol.metadata["config"]["algorithm"] == "crossq" and pol.metadata["hidden"] == [32, 32]
+    assert "sb3-contrib" in pol.metadata["versions"]
+
+    run = Run(small_config(tmp_path, "fresh", algorithm="crossq", hidden=(32, 32)), resume=False)
+    run.build_model(1)
+    model = run.model
+    assert run.critic_bound is None  # CrossQ has no target critic
+    model.learn(total_timesteps=800, reset_num_timesteps=False)
+    norms = [m for m in model.actor.latent_pi if hasattr(m, "ra_mean")]
+    assert norms and all(float(m.ra_var.sub(1).abs().max()) > 1e-3 for m in norms)  # statistics have moved
+    actor = Actor(41, 7, (32, 32))
+    actor.load_state_dict(actor_state_from_sb3(model.actor))
+    model.actor.set_training_mode(False)
+    obs = torch.randn(64, 41) * 2
+    with torch.no_grad():
+        mean, log_std, _ = model.actor.get_action_dist_params(obs)
+        latent = actor.latent_pi(obs)
+        assert torch.allclose(actor.mu(latent), mean, atol=1e-5)
+        assert torch.allclose(actor.log_std(latent).clamp(-20, 2), log_std, atol=1e-5)
+        assert torch.allclose(actor.act(obs, deterministic=True), model.actor(obs, deterministic=True), atol=1e-5)
+
+
+def test_the_sac_export_is_its_actor_unchanged(tmp_path):
+    from vkbd.policy.actor import actor_state_from_sb3
+
+    run = Run(small_config(tmp_path, hidden=(32, 32)), resume=False)
+    run.build_model(1)
+    exported = actor_state_from_sb3(run.model.actor)
+    own = {k: v for k, v in run.model.actor.state_dict().items() if k.startswith(("latent_pi.", "mu.", "log_std."))}
+    assert exported.keys() == own.keys() and all(torch_equal(exported[k], own[k]) for k in own)
+
+
+def torch_equal(a, b) -> bool:
+    import torch
+
+    return a.dtype == b.dtype and torch.equal(a, b)

@@ -40,6 +40,37 @@ class Actor(nn.Module):
 
 
 def actor_state_from_sb3(sac_actor: nn.Module) -> dict[str, torch.Tensor]:
-    """SB3's `model.actor` state dict -> ours (same parameter names, contiguous CPU copies)."""
-    keep = ("latent_pi.", "mu.", "log_std.")
-    return {k: v.detach().cpu().contiguous().clone() for k, v in sac_actor.state_dict().items() if k.startswith(keep)}
+    """SB3's `model.actor` -> our state dict (same parameter names, contiguous CPU copies).
+
+    CrossQ's actor (sb3-contrib) normalises the input of every linear layer with batch renormalisation;
+    at inference that is an affine map with the running statistics, folded here into the layer it feeds,
+    so the exported actor is the plain network above and acts as CrossQ's did when it collected data."""
+    linears, pending = [], None  # pending: (a, c) of an affine x -> a * x + c before the next linear
+    for module in list(sac_actor.latent_pi) + [None]:
+        if module is None or isinstance(module, nn.Linear):
+            heads = [sac_actor.mu, sac_actor.log_std] if module is None else [module]
+            for lin in heads:
+                w, b = lin.weight.detach().double(), lin.bias.detach().double()
+                if pending is not None:
+                    a, c = pending
+                    w, b = w * a[None, :], b + w @ c
+                linears.append((w, b))
+            pending = None
+        elif _is_renorm(module):
+            a = module.scale.detach().double() / (module.ra_var.double() + module.eps).sqrt()
+            pending = (a, module.bias.detach().double() - a * module.ra_mean.double())
+        elif not isinstance(module, nn.ReLU):
+            raise TypeError(f"cannot export an actor layer of type {type(module).__name__}")
+    *hidden, mu, log_std = linears
+    state = {}
+    for i, (w, b) in enumerate(hidden):
+        state[f"latent_pi.{2 * i}.weight"], state[f"latent_pi.{2 * i}.bias"] = w, b
+    state["mu.weight"], state["mu.bias"] = mu
+    state["log_std.weight"], state["log_std.bias"] = log_std
+    dtype = sac_actor.mu.weight.dtype
+    return {k: v.to(dtype).cpu().contiguous() for k, v in state.items()}
+
+
+def _is_renorm(module: nn.Module) -> bool:
+    """sb3-contrib's BatchRenorm (recognised by its running statistics, without importing sb3-contrib)."""
+    return all(hasattr(module, name) for name in ("ra_mean", "ra_var", "scale", "bias", "eps"))

@@ -208,6 +208,8 @@ def train_command(
     sensory_delay: Optional[str] = typer.Option(None, "--sensory-delay", help="seconds until the policy senses its arm, PROPRIOCEPTION,VISION: joint state, fingertip (default {sensory_delay_s}: at once)"),
     passage_chars: Optional[str] = typer.Option(None, "--passage-chars", help="stage-2 passage lengths in characters, MIN,MAX (default {passage_chars}: the paper's)"),
     hidden: Optional[str] = typer.Option(None, "--hidden", help="hidden layer widths of actor and critics, e.g. 128,128 (default {hidden})"),
+    critic_hidden: Optional[str] = typer.Option(None, "--critic-hidden", help="hidden layer widths of the critics alone (default: as --hidden)"),
+    algorithm: Optional[str] = typer.Option(None, "--algorithm", help="the learner: sac (SB3) | crossq (sb3-contrib: batch renormalisation, no target networks); default {algorithm}"),
     batch_size: Optional[int] = typer.Option(None, "--batch-size", help="SAC minibatch size (default {batch_size})"),
     lab: bool = typer.Option(False, "--lab", help="train on the pointing lab (reciprocal taps between two round targets) instead of typing"),
     reward_step: Optional[float] = typer.Option(None, "--reward-step", help="stage-2 reward paid every control step (default {reward_step})"),
@@ -232,7 +234,7 @@ def train_command(
         "reward_step": reward_step, "n_envs": n_envs, "gradient_steps": gradient_steps,
         "learning_rate": learning_rate, "gamma": gamma, "ent_coef_init": ent_coef,
         "critic_warmup_steps": critic_warmup, "torch_threads": threads, "checkpoint_every_s": checkpoint_every,
-        "reset_spread": reset_spread, "reset_spread_stages": _stage_list(reset_spread_stages, "--reset-spread-stages"), "episode_end": episode_end, "start_motor": start_motor, "start_motor_stages": _stage_list(start_motor_stages, "--start-motor-stages"), "passage_chars": _passage_chars(passage_chars), "sensory_delay_s": _delays(sensory_delay), "hidden": _widths(hidden), "batch_size": batch_size, "lab": lab or None,
+        "reset_spread": reset_spread, "reset_spread_stages": _stage_list(reset_spread_stages, "--reset-spread-stages"), "episode_end": episode_end, "start_motor": start_motor, "start_motor_stages": _stage_list(start_motor_stages, "--start-motor-stages"), "passage_chars": _passage_chars(passage_chars), "sensory_delay_s": _delays(sensory_delay), "hidden": _widths(hidden), "critic_hidden": _widths(critic_hidden, "--critic-hidden"), "algorithm": algorithm, "batch_size": batch_size, "lab": lab or None,
         "snapshot_eval_phrases": snapshot_eval,
     }
     given = {k: v for k, v in options.items() if v is not None}
@@ -287,11 +289,11 @@ def _delays(text: str | None) -> list[float] | None:
     return vals
 
 
-def _widths(hidden: str | None) -> list[int] | None:
+def _widths(hidden: str | None, option: str = "--hidden") -> list[int] | None:
     """--hidden 128,128 -> [128, 128] (that they are positive is TrainConfig's check)."""
     if hidden is None:
         return None
-    return _int_list(hidden, (2,), f"--hidden: expected two positive widths such as 128,128, got {hidden!r}")
+    return _int_list(hidden, (2,), f"{option}: expected two positive widths such as 128,128, got {hidden!r}")
 
 
 def _arm(default: TrainConfig, motor: str | None) -> dict | None:

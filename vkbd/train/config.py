@@ -53,6 +53,9 @@ class TrainConfig(BaseModel):
     # keyboard geometry per phrase: (pitch, key size) scales of the layout (docs/training.md)
     keyboard_scales: tuple[tuple[float, float], ...] = TRAINING_KEYBOARDS
     curriculum_interval_steps: int = Field(5_000, gt=0)  # at most one tolerance step per this many env steps
+    # the learner: SB3's SAC, or CrossQ (sb3-contrib: batch renormalisation, no target networks;
+    # Bhatt et al. 2024), read and exported the same way
+    algorithm: Literal["sac", "crossq"] = "sac"
     n_envs: int = Field(16, gt=0)
     gradient_steps: int = Field(2, gt=0)  # per vector step of n_envs env steps
     batch_size: int = Field(256, gt=0)
@@ -66,6 +69,7 @@ class TrainConfig(BaseModel):
     ent_coef_init: float = Field(0.1, gt=0)
     # 128 x 128 (the shipped mid-air policy): 1.8x cheaper updates; on the surface stage 1 lagged (docs/decisions.md)
     hidden: tuple[PositiveInt, PositiveInt] = (256, 256)
+    critic_hidden: tuple[PositiveInt, PositiveInt] | None = None  # None: the critics as wide as the actor
     checkpoint_every_s: float = Field(300.0, gt=0)
     log_every_steps: int = Field(5_000, gt=0)
     torch_threads: int = Field(1, gt=0)

@@ -58,6 +58,10 @@ def policy_metadata(*, config: dict, condition: str, layout_name: str, press: di
         "versions": {"vkbd": __version__, "mujoco": mujoco.__version__, "python": sys.version.split()[0],
                      "stable-baselines3": stable_baselines3.__version__, "torch": torch.__version__},
     }
+    if config.get("algorithm") == "crossq":
+        import sb3_contrib
+
+        meta["versions"]["sb3-contrib"] = sb3_contrib.__version__
     if parent_command:
         meta["parent_command"] = parent_command
     if snapshot is not None:

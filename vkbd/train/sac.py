@@ -115,12 +115,20 @@ def stage_seed(cfg: TrainConfig, stage: int) -> int:
     return cfg.seed * 1000 + stage
 
 
-def make_sac(cfg: TrainConfig, env: TypingVecEnv, seed: int) -> SAC:
-    return SAC("MlpPolicy", env, learning_rate=cfg.learning_rate, buffer_size=cfg.buffer_size,
-               learning_starts=cfg.learning_starts, batch_size=cfg.batch_size, tau=cfg.tau,
-               gamma=cfg.gamma, train_freq=1, gradient_steps=cfg.gradient_steps,
-               ent_coef=f"auto_{cfg.ent_coef_init}", policy_kwargs=dict(net_arch=list(cfg.hidden)),
-               seed=seed, device="cpu", verbose=0)
+def make_learner(cfg: TrainConfig, env: TypingVecEnv, seed: int) -> SAC:
+    """SB3's SAC, or sb3-contrib's CrossQ (a SAC without target networks whose critics see the batch's
+    states and next states in one batch-renormalised pass): the same actor, buffer and entropy tuning."""
+    net_arch = list(cfg.hidden) if cfg.critic_hidden is None else \
+        dict(pi=list(cfg.hidden), qf=list(cfg.critic_hidden))
+    common = dict(learning_rate=cfg.learning_rate, buffer_size=cfg.buffer_size,
+                  learning_starts=cfg.learning_starts, batch_size=cfg.batch_size, gamma=cfg.gamma, train_freq=1,
+                  gradient_steps=cfg.gradient_steps, ent_coef=f"auto_{cfg.ent_coef_init}",
+                  policy_kwargs=dict(net_arch=net_arch), seed=seed, device="cpu", verbose=0)
+    if cfg.algorithm == "crossq":
+        from sb3_contrib import CrossQ
+
+        return CrossQ("MlpPolicy", env, **common)
+    return SAC("MlpPolicy", env, tau=cfg.tau, **common)
 
 
 # ---- within a stage: curriculum, warm-up, log, progress, checkpoints --------------------------
@@ -250,15 +258,18 @@ class Run:
         self.batch = stage_batch(self.cfg, self.layout, stage, self.state.curriculum.get(str(stage)))
         env = TypingVecEnv(self.batch)
         if self.model is None:
-            self.model = make_sac(self.cfg, env, stage_seed(self.cfg, stage))
-            self.critic_bound = CriticBound(self.model.critic_target)
+            self.model = make_learner(self.cfg, env, stage_seed(self.cfg, stage))
+            # CrossQ bootstraps from its live critics, in the same pass that fits them: no target to bound
+            target = getattr(self.model, "critic_target", None)
+            self.critic_bound = CriticBound(target) if target is not None else None
             self.warmup = CriticWarmup(self.model.actor, self.cfg.critic_warmup_steps)
         else:
             # New stage: new reward, so a new replay buffer; networks and optimisers carry over. set_env
             # (force_reset) makes the next learn() start from a reset of the new env.
             self.model.set_env(env, force_reset=True)
             self.model.replay_buffer.reset()
-        self.critic_bound.q_max = value_bound(self.cfg.task(stage), self.cfg.gamma)
+        if self.critic_bound is not None:
+            self.critic_bound.q_max = value_bound(self.cfg.task(stage), self.cfg.gamma)
 
     def start_from(self, run_dir: Path) -> None:
         """--stage 2 --init-from RUN: the networks of a run that trained stage 1, and its step count (so
