@@ -75,7 +75,7 @@ SHIPPED_TRAINING = {
     "mid-air": {"hidden": [128, 128], "noise": {"signal_sd": 0.103, "constant_sd": 0.185, "interval_s": 0.02},
                 "reset_spread": 0.5, "reset_spread_stages": [1], "episode_end": "phrase",
                 "algorithm": "crossq", "learning_rate": 1e-3},
-    "surface": {},
+    "surface": {"algorithm": "crossq", "learning_rate": 1e-3},
 }
 
 
