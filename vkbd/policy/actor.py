@@ -45,6 +45,8 @@ def actor_state_from_sb3(sac_actor: nn.Module) -> dict[str, torch.Tensor]:
     CrossQ's actor (sb3-contrib) normalises the input of every linear layer with batch renormalisation;
     at inference that is an affine map with the running statistics, folded here into the layer it feeds,
     so the exported actor is the plain network above and acts as CrossQ's did when it collected data."""
+    from sb3_contrib.common.torch_layers import BatchRenorm
+
     linears, pending = [], None  # pending: (a, c) of an affine x -> a * x + c before the next linear
     for module in list(sac_actor.latent_pi) + [None]:
         if module is None or isinstance(module, nn.Linear):
@@ -56,7 +58,7 @@ def actor_state_from_sb3(sac_actor: nn.Module) -> dict[str, torch.Tensor]:
                     w, b = w * a[None, :], b + w @ c
                 linears.append((w, b))
             pending = None
-        elif _is_renorm(module):
+        elif isinstance(module, BatchRenorm):
             a = module.scale.detach().double() / (module.ra_var.double() + module.eps).sqrt()
             pending = (a, module.bias.detach().double() - a * module.ra_mean.double())
         elif not isinstance(module, nn.ReLU):
@@ -70,7 +72,3 @@ def actor_state_from_sb3(sac_actor: nn.Module) -> dict[str, torch.Tensor]:
     dtype = sac_actor.mu.weight.dtype
     return {k: v.to(dtype).cpu().contiguous() for k, v in state.items()}
 
-
-def _is_renorm(module: nn.Module) -> bool:
-    """sb3-contrib's BatchRenorm (recognised by its running statistics, without importing sb3-contrib)."""
-    return all(hasattr(module, name) for name in ("ra_mean", "ra_var", "scale", "bias", "eps"))

@@ -260,8 +260,7 @@ class Run:
         if self.model is None:
             self.model = make_learner(self.cfg, env, stage_seed(self.cfg, stage))
             # CrossQ bootstraps from its live critics, in the same pass that fits them: no target to bound
-            target = getattr(self.model, "critic_target", None)
-            self.critic_bound = CriticBound(target) if target is not None else None
+            self.critic_bound = CriticBound(self.model.critic_target) if self.cfg.algorithm == "sac" else None
             self.warmup = CriticWarmup(self.model.actor, self.cfg.critic_warmup_steps)
         else:
             # New stage: new reward, so a new replay buffer; networks and optimisers carry over. set_env
