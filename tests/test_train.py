@@ -360,6 +360,8 @@ def test_the_critics_bound_is_the_largest_return_of_the_episode():
     (("--noise-signal", "-1"), "--noise-signal"),
     (("--steps", "0"), "--steps"),
     (("--steps", "1,2,3"), "--steps: expected N or N1,N2"),
+    (("--gradient-steps", "2,x"), "--gradient-steps: expected N or N1,N2"),
+    (("--gradient-steps", "0"), "--gradient-steps"),
     (("--snapshot-eval", "31"), "--snapshot-eval"),
     (("--stage", "2"), "--init-from"),
     (("--init-from", "nowhere", "--stage", "2"), "no complete training checkpoint"),
@@ -516,6 +518,21 @@ def test_each_stage_starts_from_a_reset_of_its_own_env(tmp_path, monkeypatch):
     cfg = small_config(tmp_path).model_copy(update={"steps": {1: 200, 2: 200}})
     Run(cfg, resume=False).execute()
     assert resets == [1, 2]
+
+
+def test_each_stage_takes_its_own_number_of_updates_and_a_single_count_means_both(tmp_path, monkeypatch):
+    assert TrainConfig(gradient_steps=3).gradient_steps == {1: 3, 2: 3}  # config.json of earlier runs
+    seen = []
+    original = sac.StageCallback._on_step
+
+    def record(self):
+        seen.append((self.run.stage, self.run.model.gradient_steps))
+        return original(self)
+
+    monkeypatch.setattr(sac.StageCallback, "_on_step", record)
+    cfg = small_config(tmp_path).model_copy(update={"steps": {1: 200, 2: 200}, "gradient_steps": {1: 2, 2: 1}})
+    Run(cfg, resume=False).execute()
+    assert set(seen) == {(1, 2), (2, 1)}
 
 
 def test_train_from_nothing_exports_a_policy_that_simulate_loads(tmp_path):

@@ -118,7 +118,7 @@ def help_values() -> dict[str, str]:
     """What the {placeholders} of the options' help stand for: TrainConfig's defaults, its bounds on gamma."""
     d = defaults()
     return {**{name: _shown(value) for name, value in d}, "actuator": d.arm.motor.actuator,
-            "steps_1": _count(d.steps[1]), "steps_2": _count(d.steps[2]), "gamma_bounds": _interval(_bounds("gamma"))}
+            "steps_1": _count(d.steps[1]), "steps_2": _count(d.steps[2]), "gradient_steps_1": str(d.gradient_steps[1]), "gamma_bounds": _interval(_bounds("gamma"))}
 
 
 class TrainCommand(TyperCommand):
@@ -170,6 +170,14 @@ def _steps(text: str | None) -> dict[int, int] | None:
     return {1: counts[0], 2: counts[-1]}
 
 
+def _gradient_steps(text: str | None) -> dict[int, int] | None:
+    """--gradient-steps 2 -> both stages 2; --gradient-steps 2,1 -> stage 1 2, stage 2 1."""
+    if text is None:
+        return None
+    counts = _int_list(text, (1, 2), f"--gradient-steps: expected N or N1,N2 (updates per vector step in stage 1 and stage 2), got {text!r}")
+    return {1: counts[0], 2: counts[-1]}
+
+
 def _stage_list(text: str | None, option: str) -> list[int] | None:
     """--reset-spread-stages 1,2 -> [1, 2] (which stages exist is TrainConfig's check)."""
     if text is None:
@@ -191,7 +199,7 @@ def train_command(
     seed: Optional[int] = typer.Option(None, "--seed"),
     motor: Optional[str] = typer.Option(None, "--motor", help="second-order (muscle-like activation) | instant (the paper's torque motors); default {actuator}"),
     n_envs: Optional[int] = typer.Option(None, "--n-envs", help="arms stepped together in one process (default {n_envs})"),
-    gradient_steps: Optional[int] = typer.Option(None, "--gradient-steps", help="SAC updates per vector step of n-envs env steps (default {gradient_steps})"),
+    gradient_steps: Optional[str] = typer.Option(None, "--gradient-steps", help="learner updates per vector step of n-envs env steps: N for each stage, or N1,N2 (default {gradient_steps_1})"),
     init_from: Optional[Path] = typer.Option(None, "--init-from", help="--stage 2: start from the checkpoint of a run that trained stage 1"),
     checkpoint_every: Optional[float] = typer.Option(None, "--checkpoint-every", help="seconds between checkpoints (default {checkpoint_every_s})"),
     threads: Optional[int] = typer.Option(None, "--threads", help="torch threads (default {torch_threads})"),
@@ -231,7 +239,7 @@ def train_command(
         "layout": str(layout) if layout else None, "corpus": str(corpus) if corpus else None,
         "seed": seed, "arm": _arm(default, motor),
         "noise": _noise(default, motor, noise_signal, noise_constant, noise_interval),
-        "reward_step": reward_step, "n_envs": n_envs, "gradient_steps": gradient_steps,
+        "reward_step": reward_step, "n_envs": n_envs, "gradient_steps": _gradient_steps(gradient_steps),
         "learning_rate": learning_rate, "gamma": gamma, "ent_coef_init": ent_coef,
         "critic_warmup_steps": critic_warmup, "torch_threads": threads, "checkpoint_every_s": checkpoint_every,
         "reset_spread": reset_spread, "reset_spread_stages": _stage_list(reset_spread_stages, "--reset-spread-stages"), "episode_end": episode_end, "start_motor": start_motor, "start_motor_stages": _stage_list(start_motor_stages, "--start-motor-stages"), "passage_chars": _passage_chars(passage_chars), "sensory_delay_s": _delays(sensory_delay), "hidden": _widths(hidden), "critic_hidden": _widths(critic_hidden, "--critic-hidden"), "algorithm": algorithm, "batch_size": batch_size, "lab": lab or None,

@@ -57,7 +57,8 @@ class TrainConfig(BaseModel):
     # Bhatt et al. 2024), read and exported the same way
     algorithm: Literal["sac", "crossq"] = "sac"
     n_envs: int = Field(16, gt=0)
-    gradient_steps: int = Field(2, gt=0)  # per vector step of n_envs env steps
+    # learner updates per vector step of n_envs env steps, per stage (an int: the same for both)
+    gradient_steps: dict[int, PositiveInt] = {1: 2, 2: 2}
     batch_size: int = Field(256, gt=0)
     learning_rate: float = Field(3e-4, gt=0)
     gamma: float = Field(0.99, gt=0, lt=1)
@@ -83,6 +84,12 @@ class TrainConfig(BaseModel):
     snapshot_eval_every_steps: int = Field(50_000, gt=0)  # ... and score one at least this often
 
     _passage_range = field_validator("passage_chars")(lambda cls, v: check_passage_chars(v))
+
+    @field_validator("gradient_steps", mode="before")
+    @classmethod
+    def _gradient_steps_per_stage(cls, v):
+        """A run configured before the per-stage form (config.json) gave one count for both stages."""
+        return {1: v, 2: v} if isinstance(v, int) and not isinstance(v, bool) else v
 
     def noise_model(self) -> MotorNoise:
         return self.noise or MotorNoise.for_actuator(self.arm.motor.actuator, control_dt_s=0.02)

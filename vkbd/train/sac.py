@@ -7,7 +7,7 @@ buffer and its own curriculum.
 
 Throughput: N arms step in one process (`TypingVecEnv`), and SAC takes `gradient_steps` updates per
 vector step of N env steps (update-to-data ratio gradient_steps / N) instead of one per env step
-(benchmarks/train_throughput.py).
+(benchmarks/train_throughput.py); each stage may take its own count.
 
 SB3 is extended only through public points: a callback, and a torch forward hook on its target critic
 (`model.critic_target`) that bounds the bootstrapped values. The one private attribute a resume needs
@@ -122,7 +122,7 @@ def make_learner(cfg: TrainConfig, env: TypingVecEnv, seed: int) -> SAC:
         dict(pi=list(cfg.hidden), qf=list(cfg.critic_hidden))
     common = dict(learning_rate=cfg.learning_rate, buffer_size=cfg.buffer_size,
                   learning_starts=cfg.learning_starts, batch_size=cfg.batch_size, gamma=cfg.gamma, train_freq=1,
-                  gradient_steps=cfg.gradient_steps, ent_coef=f"auto_{cfg.ent_coef_init}",
+                  gradient_steps=cfg.gradient_steps[min(cfg.stages)], ent_coef=f"auto_{cfg.ent_coef_init}",
                   policy_kwargs=dict(net_arch=net_arch), seed=seed, device="cpu", verbose=0)
     if cfg.algorithm == "crossq":
         from sb3_contrib import CrossQ
@@ -267,6 +267,7 @@ class Run:
             # (force_reset) makes the next learn() start from a reset of the new env.
             self.model.set_env(env, force_reset=True)
             self.model.replay_buffer.reset()
+        self.model.gradient_steps = self.cfg.gradient_steps[stage]
         if self.critic_bound is not None:
             self.critic_bound.q_max = value_bound(self.cfg.task(stage), self.cfg.gamma)
 
