@@ -86,6 +86,41 @@ def test_a_press_in_the_gap_belongs_to_the_nearest_cell_but_to_no_drawn_key():
     assert _place(b, [*point, 0.004]) is None and not b.state[0].armed  # types nothing, yet needs a lift-off
 
 
+@pytest.mark.parametrize("rule, grows", [(VR, True), (PAPER, False), (PressRule(bodies="fingertip", zone="key"), False)])
+def test_the_policy_is_shown_the_zone_a_press_lands_in_when_asked(rule, grows):
+    from vkbd.env.core import HALF_EXTENT_SCALE
+
+    drawn, _ = _batch(rule)
+    zone, lay = _batch(rule, task=QUIET.model_copy(update={"target_size": "zone"}))
+    half = slice(-2, None)  # v2: the target's half-extents close the observation
+    margin = lay.cell_margin() if grows else 0.0
+    assert grows == (margin > 0)
+    np.testing.assert_allclose(zone.observe(0)[half], drawn.observe(0)[half] + margin * HALF_EXTENT_SCALE, rtol=1e-6)
+
+
+def test_the_target_size_shown_is_recorded_only_when_it_is_the_zone_and_simulation_reads_it():
+    from vkbd.simulate.engine import policy_task
+    from vkbd.train.config import TrainConfig
+    from vkbd.train.metadata import policy_metadata
+
+    def record(cfg):
+        return policy_metadata(config={}, condition="mid-air", layout_name="x", press={}, arm=cfg.arm,
+                               task=cfg.task(2), hidden=[8], stages={}, wall_s=0.0, seed=0, ent_coef=0.1)
+
+    zone = TrainConfig(target_size="zone")
+    assert "target_size" not in record(TrainConfig())["task"]  # every earlier policy was shown the drawn key
+    assert zone.task(1).target_size == zone.task(2).target_size == "zone"
+
+    class Recorded:
+        metadata, obs_layout = record(zone), "v2"
+
+        @staticmethod
+        def arm():
+            return zone.arm
+
+    assert policy_task(Recorded).target_size == "zone"
+
+
 def test_a_lowest_point_press_waits_for_the_fingertip_to_turn():
     b, lay = _batch(PressRule(bodies="fingertip", point="lowest"))
     g = lay.key("g")

@@ -83,6 +83,10 @@ class TaskConfig(BaseModel):
         "(proprioception, vision): how late the joint angles and velocities, and the fingertip's position, "
         "reach the policy, in whole control steps; the target, the motors' state (an efference copy) and "
         "the lift-off state are current. (0, 0): the paper's agent, which senses its arm at once"))
+    target_size: Literal["drawn", "zone"] = Field("drawn", description=(
+        "the target size the policy is shown: the drawn key's half-extents (what every earlier policy "
+        "trained with), or those of the zone the keyboard accepts, the key's cell on a keyboard whose "
+        "press rule gives each key its cell (the same as drawn on any other)"))
     obs_layout: ObsLayout = "v2"
     # Keyboard geometries drawn per phrase, as (pitch scale, key size scale) pairs relative to the layout:
     # key centres scale by the first, key outlines by the second. ((1, 1),): the layout as it is.
@@ -132,7 +136,7 @@ class Keyboard:
     key_pos: np.ndarray  # key centres on the plane, thorax frame
     reach_pos: np.ndarray  # where the fingertip centre is when the fingertip sphere touches a key centre
     key_centers: np.ndarray  # keyboard frame (m)
-    half_extents: np.ndarray  # (n_keys, 2), m
+    half_extents: np.ndarray  # (n_keys, 2), m: the target size the policy is shown (TaskConfig.target_size)
     size_scale: float  # of the key outlines, relative to the base layout
     pitch_scale: float
 
@@ -201,8 +205,9 @@ class TypingBatch:
         key_pos = layout.to_thorax(centers)
         reach_pos = key_pos + C.FINGERTIP_RADIUS_M * layout.rotation()[:, 2]
         index = SceneIndex.of(model, layout)
-        return Keyboard(layout, model, index, Keypad(layout, index), key_pos, reach_pos, centers,
-                        layout.half_extents(), size_scale, pitch_scale)
+        keypad = Keypad(layout, index)
+        shown = layout.half_extents() + (keypad.margin if self.task.target_size == "zone" else 0.0)
+        return Keyboard(layout, model, index, keypad, key_pos, reach_pos, centers, shown, size_scale, pitch_scale)
 
     # ---- physics accessors ----------------------------------------------------------------
     def fingertip(self, i: int) -> np.ndarray:

@@ -42,12 +42,13 @@ def policy_metadata(*, config: dict, condition: str, layout_name: str, press: di
         "noise": task.noise.model_dump(),
         "control_dt_s": task.control_dt_s,
         # the stage-2 task the policy types with (rewards, episode length), not the geometry it trained on
-        # (start_motor only when held, sensory_delay_s only when not zero: a record without them means
-        # rest and no delay, as every earlier policy trained)
+        # (start_motor only when held, sensory_delay_s only when not zero, target_size only when the zone:
+        # a record without them means rest, no delay and the drawn key, as every earlier policy trained)
         "task": task.model_dump(mode="json", include={"episode_s", "reward_step", "reward_correct",
                                                       "reward_wrong", "ready_height_m", "reset_noise_deg"}
                                 | ({"start_motor"} if task.start_motor != "rest" else set())
-                                | ({"sensory_delay_s"} if any(task.sensory_delay_s) else set())),
+                                | ({"sensory_delay_s"} if any(task.sensory_delay_s) else set())
+                                | ({"target_size"} if task.target_size != "drawn" else set())),
         "seed": seed,
         "stages": stages,
         "wall_s": round(wall_s, 1),
