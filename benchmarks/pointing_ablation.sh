@@ -3,7 +3,7 @@
 # trained from nothing on the lab (`vkbd train --lab`, mid-air, 128x128 networks, two variants at a time,
 # one core each), then tapped by benchmarks/fitts.py; prints one summary line per variant at the end.
 # Usage: bash benchmarks/pointing_ablation.sh [OUT_DIR] [STEPS] [VARIANT ...]
-# STEPS per stage (default 250000; about 10 minutes a variant). TRAIN_FLAGS adds options to every
+# STEPS per stage, N or N1,N2 as `vkbd train --steps` takes it (default 250000; about 10 minutes a variant). TRAIN_FLAGS adds options to every
 # variant's training, e.g. TRAIN_FLAGS="--algorithm crossq --learning-rate 1e-3". Variants (default: all):
 #   vr-20ms   fingertip presses on the drawn target, noise drawn once per 20 ms control step
 #   vr-2ms    the same, noise drawn every 2 ms physics step (what the shipped policies trained with)
