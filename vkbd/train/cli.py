@@ -162,19 +162,11 @@ def _int_list(text: str, lengths: tuple[int, ...], error: str) -> list[int]:
     return values
 
 
-def _steps(text: str | None) -> dict[int, int] | None:
-    """--steps 24000 -> both stages 24000; --steps 400000,700000 -> stage 1 400k, stage 2 700k."""
+def _per_stage(text: str | None, option: str, what: str) -> dict[int, int] | None:
+    """'24000' -> both stages 24000; '400000,700000' -> stage 1 400k, stage 2 700k (--steps, --gradient-steps)."""
     if text is None:
         return None
-    counts = _int_list(text, (1, 2), f"--steps: expected N or N1,N2 (env steps of stage 1 and stage 2), got {text!r}")
-    return {1: counts[0], 2: counts[-1]}
-
-
-def _gradient_steps(text: str | None) -> dict[int, int] | None:
-    """--gradient-steps 2 -> both stages 2; --gradient-steps 2,1 -> stage 1 2, stage 2 1."""
-    if text is None:
-        return None
-    counts = _int_list(text, (1, 2), f"--gradient-steps: expected N or N1,N2 (updates per vector step in stage 1 and stage 2), got {text!r}")
+    counts = _int_list(text, (1, 2), f"{option}: expected N or N1,N2 ({what} of stage 1 and stage 2), got {text!r}")
     return {1: counts[0], 2: counts[-1]}
 
 
@@ -236,11 +228,11 @@ def train_command(
     options = {
         "condition": None if condition == ALL else condition,
         "stages": stages if stage != "all" or not resume else None,
-        "steps": _steps(steps),
+        "steps": _per_stage(steps, "--steps", "env steps"),
         "layout": str(layout) if layout else None, "corpus": str(corpus) if corpus else None,
         "seed": seed, "arm": _arm(default, motor),
         "noise": _noise(default, motor, noise_signal, noise_constant, noise_interval),
-        "reward_step": reward_step, "n_envs": n_envs, "gradient_steps": _gradient_steps(gradient_steps),
+        "reward_step": reward_step, "n_envs": n_envs, "gradient_steps": _per_stage(gradient_steps, "--gradient-steps", "updates per vector step"),
         "learning_rate": learning_rate, "gamma": gamma, "ent_coef_init": ent_coef,
         "critic_warmup_steps": critic_warmup, "torch_threads": threads, "checkpoint_every_s": checkpoint_every,
         "reset_spread": reset_spread, "reset_spread_stages": _stage_list(reset_spread_stages, "--reset-spread-stages"), "episode_end": episode_end, "start_motor": start_motor, "start_motor_stages": _stage_list(start_motor_stages, "--start-motor-stages"), "passage_chars": _passage_chars(passage_chars), "sensory_delay_s": _delays(sensory_delay), "target_size": target_size, "hidden": _widths(hidden), "critic_hidden": _widths(critic_hidden, "--critic-hidden"), "algorithm": algorithm, "batch_size": batch_size, "lab": lab or None,
