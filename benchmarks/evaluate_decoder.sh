@@ -24,7 +24,7 @@ ITER=${3:-96}
 RANDOM_SETS=${4:-0}
 PHRASES=../shared/phrases/mackenzie-soukoreff-500.txt
 EVERYDAY=benchmarks/data/everyday-phrases.txt
-LAYOUT=layouts/dudley2019-hex.json
+LAYOUT=${LAYOUT:-layouts/dudley2019-hex-fingertip.json}  # the default keyboard
 VKBD="python -m vkbd"
 mkdir -p "$OUT"
 python - "$PHRASES" "$OUT" <<'PY'

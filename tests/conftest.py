@@ -74,8 +74,10 @@ def assert_user_error(proc, *fragments):
 SHIPPED_TRAINING = {
     "mid-air": {"hidden": [128, 128], "noise": {"signal_sd": 0.103, "constant_sd": 0.185, "interval_s": 0.02},
                 "reset_spread": 0.5, "reset_spread_stages": [1], "episode_end": "phrase",
-                "algorithm": "crossq", "learning_rate": 1e-3},
-    "surface": {"algorithm": "crossq", "learning_rate": 1e-3},
+                "algorithm": "crossq", "learning_rate": 1e-3, "layout": "layouts/dudley2019-hex-fingertip.json",
+                "target_size": "zone"},
+    "surface": {"algorithm": "crossq", "learning_rate": 1e-3, "layout": "layouts/dudley2019-hex-fingertip.json",
+                "target_size": "zone"},
 }
 
 
@@ -96,7 +98,7 @@ def export_untrained_policy(directory: Path, condition: str = "mid-air") -> Path
     task = cfg.task(2)
     stages = {"1": {"steps": 0, "tolerance_m": 0.0125, "success_rate": 0.0, "converged": False, "wall_s": 0.0},
               "2": {"steps": 0, "tolerance_m": 0.0, "success_rate": 0.0, "wall_s": 0.0}}
-    meta = policy_metadata(config=cfg.model_dump(mode="json"), condition=condition, layout_name="dudley2019-hex",
+    meta = policy_metadata(config=cfg.model_dump(mode="json"), condition=condition, layout_name=default_layout().name,
                            press=default_layout().press.model_dump(mode="json"),
                            arm=cfg.arm, task=task, hidden=cfg.hidden, stages=stages, wall_s=0.0, seed=cfg.seed,
                            ent_coef=cfg.ent_coef_init)

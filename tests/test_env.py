@@ -117,6 +117,28 @@ def test_soft_versus_rigid_contact(condition):
         assert max_force > 1.0
 
 
+@pytest.mark.parametrize("timeconst, deepest_mm", [(ArmConfig().contact_timeconst_s, (0.5, 2.5)), (0.02, (4.0, 8.0))],
+                         ids=["today", "mujoco-default"])
+def test_a_tap_on_the_surface_sinks_no_deeper_than_a_fingertip_pulp_gives(timeconst, deepest_mm):
+    """A fingertip tapping a rigid key at 1 m/s sinks about 2 mm with today's contact; MuJoCo's default
+    contact (what earlier policies were trained with) let it sink twice as far."""
+    lay = default_layout()
+    b = make_batch(lay, "surface", 1, QUIET, arm=ArmConfig(contact_timeconst_s=timeconst))
+    b.begin_phrase(0)
+    k = lay.key("g")
+    _place(b, 0, [k.x, k.y, 0.0052])
+    d, normal = b.datas[0], lay.rotation()[:, 2]
+    jac = np.zeros((3, b.model.nv))
+    mujoco.mj_jacSite(b.model, d, jac, None, b.index.fingertip_site)
+    d.qvel[b.index.joint_qpos] = np.linalg.pinv(jac[:, b.index.joint_qpos]) @ (-1.0 * normal)
+    lowest = np.inf
+    for _ in range(50):
+        d.ctrl[:] = 0
+        mujoco.mj_step(b.model, d)
+        lowest = min(lowest, lay.to_keyboard(b.fingertip(0))[2] - 0.005)  # the sphere's bottom below the key top
+    assert deepest_mm[0] < -1000 * lowest < deepest_mm[1]
+
+
 def test_curriculum_schedule_on_a_scripted_success_stream():
     cfg = CurriculumConfig(initial_m=0.3, floor_m=0.0125, interval_steps=20_000, window=100, min_episodes=50)
     c = Curriculum(cfg)

@@ -8,7 +8,7 @@ import pytest
 from conftest import ROOT
 from vkbd.errors import VkbdError
 from vkbd.layout import default_layout
-from vkbd.paths import shipped_policy_dir
+from vkbd.paths import DEFAULT_LAYOUT_NAME, shipped_policy_dir
 from vkbd.policy.io import load_policy
 from vkbd.simulate.engine import SimConfig, simulate
 
@@ -21,7 +21,9 @@ def test_shipped_policy_metadata(condition):
     assert directory == ROOT / "policies" / condition
     pol = load_policy(directory, condition)
     meta = pol.metadata
-    assert meta["condition"] == condition and meta["layout"] == "dudley2019-hex"
+    assert meta["condition"] == condition and meta["layout"] == DEFAULT_LAYOUT_NAME  # trained on the default keyboard
+    assert meta["press"] == default_layout().press.model_dump(mode="json")
+    assert meta["task"].get("target_size") == "zone"  # shown the zone its press must land in
     for stage in ("1", "2"):
         done = meta["stages"][stage]
         assert done["steps"] > 0 and 0 <= done["success_rate"] <= 1 and done["tolerance_m"] >= 0
@@ -99,7 +101,7 @@ def test_an_old_policy_loads_and_types_with_the_set_up_it_was_trained_on(legacy_
 
 
 def test_policy_remembers_the_arm_it_was_trained_with(tmp_path):
-    from vkbd.model.arm import INSTANT, LEGACY_DAMPING, ArmConfig
+    from vkbd.model.arm import INSTANT, LEGACY_CONTACT_TIMECONST_S, LEGACY_DAMPING, ArmConfig
     from vkbd.policy.actor import Actor
     from vkbd.policy.io import LoadedPolicy
 
@@ -109,6 +111,11 @@ def test_policy_remembers_the_arm_it_was_trained_with(tmp_path):
     recorded = LoadedPolicy(Actor(), {"condition": "mid-air", "arm": {"damping": [2.0] * 7}}, tmp_path)
     assert recorded.arm().damping == (2.0,) * 7 and recorded.arm().armature == ArmConfig().armature
     assert recorded.arm().motor == INSTANT
+    # no contact time constant: on the surface MuJoCo's default, which every policy before the field was
+    # trained with; mid-air keys do not use it, so the arm is today's
+    assert recorded.arm().contact_timeconst_s == ArmConfig().contact_timeconst_s
+    surface = LoadedPolicy(Actor(), {"condition": "surface", "arm": {"damping": [2.0] * 7}}, tmp_path)
+    assert surface.arm().contact_timeconst_s == LEGACY_CONTACT_TIMECONST_S != ArmConfig().contact_timeconst_s
     new = LoadedPolicy(Actor(41), {"condition": "mid-air", "obs_layout": "v2",
                                    "arm": ArmConfig().model_dump(mode="json")}, tmp_path)
     assert new.arm() == ArmConfig() and new.arm().motor.actuator == "second-order"
@@ -175,7 +182,7 @@ def test_a_policy_records_no_path_of_the_machine_it_trained_on(random_policy):
             yield value
 
     meta = load_policy(random_policy).metadata
-    assert meta["config"]["layout"] is None
+    assert meta["layout"] == DEFAULT_LAYOUT_NAME and meta["config"]["layout"] == "layouts/dudley2019-hex-fingertip.json"
     assert not [s for s in strings(meta) if PurePath(s).is_absolute()]
 
 

@@ -44,9 +44,15 @@ def _gap_between(lay, a, b):
     return 0.5 * (np.array(ka.center) + np.array(kb.center))
 
 
-def test_default_press_rule_is_the_papers_and_a_vr_keyboards_is_one_field_away():
-    assert default_layout().press.bodies == "arm"  # what the shipped policies were trained with
-    assert VR == PressRule(bodies="fingertip", point="crossing", zone="cell")
+def test_the_default_keyboard_presses_as_a_vr_keyboard_and_the_papers_rule_is_one_field_away():
+    from conftest import ROOT
+
+    from vkbd.layout import load_layout
+
+    assert default_layout().press == VR == PressRule(bodies="fingertip", point="crossing", zone="cell")
+    assert PressRule().bodies == "arm"  # a layout without "press" keeps the paper's rule it was written for
+    paper = load_layout(ROOT / "layouts" / "dudley2019-hex.json")
+    assert paper.press.bodies == "arm" and paper.keys == default_layout().keys
 
 
 @pytest.mark.parametrize("rule", [VR, PAPER], ids=["fingertip", "paper"])
@@ -152,7 +158,7 @@ def _posture_with_the_hand_on_a_key_and_the_fingertip_clear(b):
 def test_only_the_fingertip_presses_on_a_fingertip_keyboard():
     """The hand or forearm on a key while the fingertip is above the keys: the paper's rule registers a
     press, a fingertip keyboard does not."""
-    for rule, presses in ((VR, False), (None, True)):
+    for rule, presses in ((VR, False), (PressRule(), True)):  # the paper's rule: a layout without "press"
         b, _ = _batch(rule)
         _posture_with_the_hand_on_a_key_and_the_fingertip_clear(b)
         b.state[0].armed = True
@@ -223,7 +229,7 @@ def test_the_shipped_policies_type_the_recorded_touches_for_the_same_seed(condit
     phrases = tmp_path / "phrases.txt"
     phrases.write_text("the quick brown fox\njumps over a lazy dog\n")
     out = tmp_path / "t.csv"
-    proc = run_cli_in_process(capsys, monkeypatch, "simulate", ROOT / "layouts" / "dudley2019-hex.json", phrases,
+    proc = run_cli_in_process(capsys, monkeypatch, "simulate", ROOT / "layouts" / "dudley2019-hex-fingertip.json", phrases,
                               "--condition", condition, "--seed", "5", "--workers", "1", "-o", out)
     assert proc.returncode == 0, proc.stderr
     golden = list(csv.DictReader(open(Path(__file__).parent / "data" / f"shipped-{condition}-seed5.csv")))

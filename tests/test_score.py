@@ -485,7 +485,7 @@ def test_keystroke_log_metrics(tmp_path):
                                 users_format="keystrokes", figures=False))
     r = rows_by_metric(res)
     # the layout has no '"': section 10 is left out (said, with its rows), as the model could not type it
-    assert any("1 of 3 phrases (11 rows) have characters the layout 'dudley2019-hex' lacks; left out (first: "
+    assert any("1 of 3 phrases (11 rows) have characters the layout 'dudley2019-hex-fingertip' lacks; left out (first: "
                "row 2: stimulus 'it\\'s \"ok' has '\"'" in w for w in res.warnings), res.warnings
     assert r["wpm"].users_mean == pytest.approx((48 + 120) / 2)  # participant means first
     assert r["iki_ms"].users_mean == pytest.approx((250 + 100) / 2)
@@ -681,4 +681,4 @@ def test_model_traces_that_break_a_rule_are_refused(tmp_path):
     t["stimulus"] = t["stimulus"].replace({"hi": "h,i"})
     assert_user_error(score_cli(write_csv(t, tmp_path / "m2.csv"), "--reference", "dudley2019-mid-air"),
                       "m2.csv: row 5: stimulus 'h,i' has ',' in phrase 1 of participant p; 1 of 2 phrases (3 rows) "
-                      "have characters the layout 'dudley2019-hex' lacks")
+                      "have characters the layout 'dudley2019-hex-fingertip' lacks")

@@ -16,12 +16,14 @@ from conftest import ROOT, assert_user_error, invoke, run_cli
 from vkbd.files import sha256_of
 from vkbd.simulate.summary import add_timeouts, n_stalled, stall_warning, summary_table
 from vkbd.errors import VkbdError
-from vkbd.layout import default_layout
+from vkbd.layout import default_layout, load_layout
 from vkbd.policy.io import load_policy
 from vkbd.simulate.engine import BETA, Episode, SimConfig, compose_touches, simulate
 from vkbd.simulate.hands import assign_hands
 from vkbd.simulate.phrases import read_phrases
 
+# The paper's press rule (any arm body): an untrained arm registers touches on it, the mechanics' subject.
+ANY_BODY_PRESSES = load_layout(ROOT / "layouts" / "dudley2019-hex.json")
 TRACE_COLUMNS = ["dataset", "participant", "condition", "phrase_id", "repeat", "stimulus", "touch_index", "t_ms",
                  "x_m", "y_m", "key", "intended", "hand"]
 
@@ -75,7 +77,7 @@ def test_read_phrases_errors(tmp_path):
 
 
 def test_simulation_schema_and_determinism(random_policy):
-    lay = default_layout()
+    lay = ANY_BODY_PRESSES  # an untrained arm touches keys with its other bodies far more often than with its fingertip
     phrases = ["ab c", "hi"]
     cfg = SimConfig(condition="mid-air", seed=1, workers=1)
     t1, p1 = simulate(lay, phrases, random_policy, cfg)
@@ -84,7 +86,7 @@ def test_simulation_schema_and_determinism(random_policy):
     assert {"stimulus", "typed", "duration_ms", "wpm", "cer", "iki_ms"} <= set(p1.columns)
     pd.testing.assert_frame_equal(t1, t2)
     pd.testing.assert_frame_equal(p1, p2)
-    assert len(p1) == 2 and set(p1["stimulus"]) == set(phrases)
+    assert len(p1) == 2 and set(p1["stimulus"]) == set(phrases) and len(t1) > 0
     for _, g in t1.groupby(["phrase_id", "repeat"]):
         assert g["t_ms"].iloc[0] == 0.0 and np.all(np.diff(g["t_ms"]) >= 0)
         assert list(g["touch_index"]) == list(range(len(g)))
@@ -96,7 +98,7 @@ def test_simulation_schema_and_determinism(random_policy):
 def test_a_phrase_does_not_depend_on_its_neighbours_batch_or_workers(random_policy, workers):
     """Each phrase's randomness comes from (seed, phrase, repeat, hand): the first 20 phrases of a 40-phrase
     file type exactly as those 20 alone (different batch sizes, chunks and, with 2 workers, processes)."""
-    lay = default_layout()
+    lay = ANY_BODY_PRESSES
     words = ["the", "quick", "brown", "fox", "jumps", "over", "lazy", "dogs", "cat", "sat"]
     phrases = [" ".join(words[(i + k) % 10] for k in range(3)) for i in range(40)]
     cols = ["phrase_id", "touch_index", "t_ms", "x_m", "y_m", "key", "hand"]

@@ -3,6 +3,7 @@
 import json
 import re
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -111,6 +112,21 @@ def test_editing_behaviour_fields_of_a_policy_is_refused(tmp_path, random_policy
     (src / "metadata.json").write_text(json.dumps(meta))
     with pytest.raises(VkbdError, match="edited after training"):
         load_policy(src)
+
+
+def test_a_run_configured_before_the_contact_time_constant_resumes_as_it_was_configured():
+    from vkbd.model.arm import LEGACY_CONTACT_TIMECONST_S, ArmConfig
+    from vkbd.paths import layouts_dir
+    from vkbd.train.cli import recorded_set_up
+
+    today = TrainConfig(condition="surface").model_dump(mode="json")
+    assert recorded_set_up(today) == today
+    before = dict(today, arm={k: v for k, v in today["arm"].items() if k != "contact_timeconst_s"})
+    old = TrainConfig(**recorded_set_up(before))
+    assert old.arm.contact_timeconst_s == LEGACY_CONTACT_TIMECONST_S != ArmConfig().contact_timeconst_s
+    assert Path(old.layout) == layouts_dir() / "dudley2019-hex.json"  # the default keyboard of its day
+    given = TrainConfig(**recorded_set_up(dict(before, layout="my.json")))
+    assert given.layout == "my.json"
 
 
 def test_resume_merge_keeps_the_runs_config_and_refuses_contradictions():

@@ -200,7 +200,7 @@ def test_tuning_output_records_what_it_was_computed_from(traces, tmp_path):
     made = json.loads((out / "best.json").read_text())["made_from"]
     assert made["traces"]["traces_sha256"] == sha256_of(traces / "tune.csv")
     assert made["eval"]["traces_sha256"] == sha256_of(traces / "eval.csv")
-    assert made["traces"]["layout"] == "dudley2019-hex" and len(made["traces"]["layout_sha256"]) == 64
+    assert made["traces"]["layout"] == "dudley2019-hex-fingertip" and len(made["traces"]["layout_sha256"]) == 64
     # an output directory that is an input file, and a --layout other than the recorded one, are refused
     r = invoke("tune", "decoder", traces / "tune.csv", "-o", traces / "tune.csv")
     assert r.returncode == 2 and "-o" in r.stderr and "Traceback" not in r.stderr

@@ -24,7 +24,8 @@ def policies_dir() -> Path:
     return _data_dir("policies")
 
 
-DEFAULT_LAYOUT_NAME = "dudley2019-hex"
+# The study keyboard as a VR keyboard that tracks the index fingertip detects presses (docs/layouts.md).
+DEFAULT_LAYOUT_NAME = "dudley2019-hex-fingertip"
 
 
 def default_layout_path() -> Path:

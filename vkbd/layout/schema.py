@@ -38,9 +38,9 @@ class Pose(BaseModel):
 
 
 class PressRule(BaseModel):
-    """How the keyboard detects a key press (docs/layouts.md#key-presses). Default: the paper's rule, what
-    the shipped policies were trained with; `{"bodies": "fingertip"}` is what VR keyboards that track the
-    index fingertip do."""
+    """How the keyboard detects a key press (docs/layouts.md#key-presses). Default: the paper's rule, so
+    that a layout written without `press` keeps its meaning; `{"bodies": "fingertip"}` is what VR
+    keyboards that track the index fingertip do, and what the default keyboard declares."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
     bodies: Literal["fingertip", "arm"] = Field("arm", description=(

@@ -32,6 +32,8 @@ class SegmentFractions(BaseModel):
 
 from vkbd.model.actuator import MotorModel
 
+# The surface contact's time constant (MuJoCo's default solref) before the arm recorded one.
+LEGACY_CONTACT_TIMECONST_S = 0.02
 # Joint damping before policies recorded their arm (metadata "arm"): what a policy without it was trained with.
 LEGACY_DAMPING: tuple[float, ...] = (1.0, 1.0, 0.5, 0.5, 0.05, 0.05, 0.05)
 # The paper's instantaneous torque motors: what a policy that recorded no motor was trained with.
@@ -63,6 +65,10 @@ class ArmConfig(BaseModel):
     damping: tuple[float, ...] = (0.5, 0.5, 0.5, 0.5, 0.5, 0.5, 0.5)
     motor: MotorModel = MotorModel()
     timestep_s: float = Field(0.002, gt=0)
+    # Surface condition: time constant of the contact between the arm and the rigid keys and slab (MuJoCo
+    # solref, critically damped). 2 timesteps, MuJoCo's stiffest stable value: a 1 m/s tap sinks 1.8 mm,
+    # within the fingertip pulp's few millimetres of give; MuJoCo's default 0.02 s let it sink 5 mm.
+    contact_timeconst_s: float = Field(0.004, gt=0)
 
     @property
     def max_reach_m(self) -> float:

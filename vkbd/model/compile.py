@@ -62,12 +62,16 @@ def build_spec(layout: Layout, condition: Condition = "mid-air", arm: ArmConfig 
     kb = spec.worldbody.add_body(name=C.KEYBOARD_BODY, pos=list(layout.pose.position_m), quat=_quat_from_matrix(R))
     soft = condition == "mid-air"
 
+    arm = arm or ArmConfig()
+
     def keyboard_geom(body, **kw):
         g = body.add_geom(contype=0, conaffinity=C.KEYBOARD_CONAFFINITY, group=0, **kw)
+        g.priority = 1  # the keyboard's contact parameters win over the arm's
         if soft:
-            g.priority = 1  # the key's contact parameters win over the arm's
             g.solref = list(MIDAIR_SOLREF)
             g.solimp = list(MIDAIR_SOLIMP)
+        else:
+            g.solref = [arm.contact_timeconst_s, 1.0]
         return g
 
     meshes: dict[float, str] = {}
@@ -94,10 +98,9 @@ def build_spec(layout: Layout, condition: Condition = "mid-air", arm: ArmConfig 
         outline = np.concatenate([k.outline() for k in layout.keys])
         lo, hi = outline.min(0) - layout.surface_margin_m, outline.max(0) + layout.surface_margin_m
         centre, half = (lo + hi) / 2, (hi - lo) / 2
-        g = kb.add_geom(name=C.SURFACE_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX, contype=0,
-                        conaffinity=C.KEYBOARD_CONAFFINITY,
-                        size=[half[0], half[1], SURFACE_THICKNESS_M / 2],
-                        pos=[centre[0], centre[1], -KEY_THICKNESS_M - SURFACE_THICKNESS_M / 2])
+        g = keyboard_geom(kb, name=C.SURFACE_GEOM, type=mujoco.mjtGeom.mjGEOM_BOX,
+                          size=[half[0], half[1], SURFACE_THICKNESS_M / 2],
+                          pos=[centre[0], centre[1], -KEY_THICKNESS_M - SURFACE_THICKNESS_M / 2])
         g.rgba = [0.45, 0.35, 0.25, 1.0]
 
     # A camera in front, to the right of and above the keyboard, looking at keyboard and arm (videos).

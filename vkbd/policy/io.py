@@ -51,14 +51,16 @@ class LoadedPolicy:
 
     def arm(self):
         """The arm the policy was trained with. Metadata without an arm: the first policies' joint damping;
-        without a motor: the paper's instant motors."""
-        from vkbd.model.arm import INSTANT, LEGACY_DAMPING, ArmConfig
+        without a motor: the paper's instant motors; without a contact time constant, on the surface: MuJoCo's default."""
+        from vkbd.model.arm import INSTANT, LEGACY_CONTACT_TIMECONST_S, LEGACY_DAMPING, ArmConfig
 
         recorded = dict(self.metadata.get("arm", {"damping": LEGACY_DAMPING}))
         if float(recorded.pop("activation_tau_s", 0.0) or 0.0) > 0:
             raise VkbdError(f"{self.directory}: trained with a first-order activation lag, which this vkbd "
                             "no longer simulates; retrain it")
         recorded.setdefault("motor", INSTANT.model_dump())
+        if self.metadata.get("condition") == "surface":  # mid-air keys take no contact parameters of the arm
+            recorded.setdefault("contact_timeconst_s", LEGACY_CONTACT_TIMECONST_S)
         try:
             return ArmConfig(**recorded)
         except ValueError as exc:

@@ -254,6 +254,9 @@ def simulate(layout: Layout, phrases: list[str], policy: LoadedPolicy | str | os
     rows = [row for o in outputs for row in o[1]]
     tdf = pd.DataFrame(touches, columns=["dataset", "participant", "condition", "phrase_id", "repeat", "stimulus",
                                          "touch_index", "t_ms", "x_m", "y_m", "key", "intended", "hand"])
+    if tdf.empty:  # a trace without touches keeps its numeric columns numeric
+        tdf = tdf.astype({"phrase_id": "int64", "repeat": "int64", "touch_index": "int64", "t_ms": "float64",
+                          "x_m": "float64", "y_m": "float64"})
     pdf = pd.DataFrame(rows).sort_values(["repeat", "phrase_id"], kind="stable").reset_index(drop=True)
     tdf = tdf.sort_values(["repeat", "phrase_id", "touch_index"], kind="stable").reset_index(drop=True)
     return tdf, pdf

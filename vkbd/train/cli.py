@@ -327,6 +327,22 @@ def _check_start(stages: list[int], resume: bool, init_from: Path | None) -> Non
         raise VkbdError("--init-from goes with --stage 2 (it continues a run that trained stage 1)")
 
 
+def recorded_set_up(config: dict) -> dict:
+    """A run's recorded config with what it meant when it was written: a run whose arm records no
+    contact time constant was configured before it existed, when MuJoCo's default contact and the
+    paper-rule study keyboard were the defaults."""
+    from vkbd.model.arm import LEGACY_CONTACT_TIMECONST_S
+    from vkbd.paths import layouts_dir
+
+    arm = config.get("arm")
+    if not isinstance(arm, dict) or "contact_timeconst_s" in arm:
+        return config
+    old = dict(config, arm=dict(arm, contact_timeconst_s=LEGACY_CONTACT_TIMECONST_S))
+    if old.get("layout") is None:
+        old["layout"] = str(layouts_dir() / "dudley2019-hex.json")
+    return old
+
+
 def _resumed_config(run_dir: Path, given: dict) -> TrainConfig:
     """The run's own config, with only what --resume lets change (`merge_resume`)."""
     from vkbd.train.checkpoint import has_checkpoint, read_state
@@ -334,7 +350,7 @@ def _resumed_config(run_dir: Path, given: dict) -> TrainConfig:
     if not has_checkpoint(run_dir):
         raise VkbdError(f"--resume: no checkpoint in {run_dir}")
     state = RunState.model_validate(read_state(run_dir))
-    cfg = config_from_options(merge_resume(dict(state.config, out=str(run_dir)), given))
+    cfg = config_from_options(merge_resume(dict(recorded_set_up(state.config), out=str(run_dir)), given))
     _check_unfinished(run_dir, state, cfg)
     return cfg
 
