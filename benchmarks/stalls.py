@@ -160,7 +160,7 @@ def main() -> None:
     p.add_argument("--hands", type=int, default=2)
     p.add_argument("--seed", type=int, default=13)
     p.add_argument("--condition", choices=("mid-air", "surface", "both"), default="both")
-    p.add_argument("--layout", type=Path, default=None, help="keyboard (default: the study keyboard)")
+    p.add_argument("--layout", type=Path, default=None, help="keyboard (default: the default keyboard, the fingertip one)")
     args = p.parse_args()
     layout = load_layout(args.layout) if args.layout else default_layout()
     phrases, _, _ = read_phrases(args.phrases, layout, lowercase=True, skip_unsupported=True)

@@ -52,6 +52,7 @@ def check_condition(condition: str) -> str:
 def build_spec(layout: Layout, condition: Condition = "mid-air", arm: ArmConfig | None = None) -> mujoco.MjSpec:
     """The whole scene (arm + keyboard) as an MjSpec; `spec.compile()` or `spec.to_xml()` it."""
     check_condition(condition)
+    arm = arm or ArmConfig()
     spec = mujoco.MjSpec()
     spec.modelname = f"vkbd-{layout.name}-{condition}"
     add_right_arm(spec, arm)
@@ -61,8 +62,6 @@ def build_spec(layout: Layout, condition: Condition = "mid-air", arm: ArmConfig 
     R = layout.rotation()
     kb = spec.worldbody.add_body(name=C.KEYBOARD_BODY, pos=list(layout.pose.position_m), quat=_quat_from_matrix(R))
     soft = condition == "mid-air"
-
-    arm = arm or ArmConfig()
 
     def keyboard_geom(body, **kw):
         g = body.add_geom(contype=0, conaffinity=C.KEYBOARD_CONAFFINITY, group=0, **kw)
