@@ -540,3 +540,24 @@ def test_a_sensory_delay_shows_the_policy_its_arm_as_it_was():
     assert not np.allclose(qs[-1], qs[-3])  # the arm moved: the delay is visible
     with pytest.raises(ValueError, match=">= 0"):
         TaskConfig(sensory_delay_s=(-0.01, 0.1))
+
+
+def test_efference_copies_show_the_policy_its_last_commands_oldest_first():
+    """The observation ends with the commands of the last N control steps, clipped to the motors' range
+    and before the noise; a new phrase forgets them."""
+    from vkbd.env.core import OBS_SIZES, obs_size
+
+    task = TaskConfig(stage=2, sensory_delay_s=(0.06, 0.1), efference_steps=3)
+    env = TypingEnv(task=task)
+    assert obs_size(task) == OBS_SIZES["v2"] + 21 and env.observation_space.shape == (62,)
+    obs, _ = env.reset(seed=3)
+    assert obs.shape == (62,) and not obs[41:].any()
+    sent = [np.linspace(-1, 1, 7) * k for k in (0.2, 0.5, 2.0)]  # the last one beyond the motors' range
+    for a in sent:
+        obs, *_ = env.step(a.astype(np.float32))
+    assert obs[41:].reshape(3, 7) == pytest.approx(np.stack([sent[0], sent[1], np.clip(sent[2], -1, 1)]), abs=1e-6)
+    obs, *_ = env.step(np.zeros(7, dtype=np.float32))
+    assert obs[41:48] == pytest.approx(sent[1], abs=1e-6) and not obs[55:].any()  # shifted by one
+    obs, _ = env.reset(seed=4)
+    assert not obs[41:].any()
+    assert obs_size(TaskConfig()) == 41  # none by default: every earlier policy's observation

@@ -336,6 +336,29 @@ def test_a_sensory_delay_reaches_both_stages_and_simulation_and_is_recorded_only
     assert policy_task(Recorded).sensory_delay_s == (0.05, 0.1)
 
 
+def test_efference_copies_reach_both_stages_the_metadata_and_simulation():
+    from vkbd.simulate.engine import policy_task
+    from vkbd.train.metadata import policy_metadata
+
+    cfg = TrainConfig(sensory_delay_s=(0.06, 0.1), efference_steps=5)
+    assert cfg.task(1).efference_steps == cfg.task(2).efference_steps == 5
+    meta = policy_metadata(config={}, condition="mid-air", layout_name="x", press={}, arm=cfg.arm, task=cfg.task(2),
+                           hidden=[8], stages={}, wall_s=0.0, seed=0, ent_coef=0.1)
+    assert meta["obs_dim"] == 41 + 35 and meta["task"]["efference_steps"] == 5
+    plain = policy_metadata(config={}, condition="mid-air", layout_name="x", press={}, arm=cfg.arm,
+                            task=TrainConfig().task(2), hidden=[8], stages={}, wall_s=0.0, seed=0, ent_coef=0.1)
+    assert "efference_steps" not in plain["task"] and plain["obs_dim"] == 41
+
+    class Recorded:
+        metadata, obs_layout = meta, "v2"
+
+        @staticmethod
+        def arm():
+            return cfg.arm
+
+    assert policy_task(Recorded).efference_steps == 5
+
+
 def test_passage_lengths_reach_the_stage_2_stimuli():
     from vkbd.env.typing_env import make_stimuli
 

@@ -33,6 +33,11 @@ from vkbd.model.ik import READY_SEED_DEG, solve_fingertip
 ObsLayout = Literal["v1", "v2"]
 OBS_SIZES: dict[str, int] = {"v1": 24, "v2": 41}  # v1: the paper's Table 2; v2 adds actuator, armed, key size
 OBS_SIZE = OBS_SIZES["v2"]
+
+
+def obs_size(task: "TaskConfig") -> int:
+    """The observation's length: its layout's values, then the efference copies of the last commands."""
+    return OBS_SIZES[task.obs_layout] + C.N_JOINTS * task.efference_steps
 QVEL_SCALE = 0.1  # joint velocities (rad/s) are multiplied by this in the observation
 HALF_EXTENT_SCALE = 10.0  # target half-extents (m) are multiplied by this in the observation
 
@@ -83,6 +88,11 @@ class TaskConfig(BaseModel):
         "(proprioception, vision): how late the joint angles and velocities, and the fingertip's position, "
         "reach the policy, in whole control steps; the target, the motors' state (an efference copy) and "
         "the lift-off state are current. (0, 0): the paper's agent, which senses its arm at once"))
+    efference_steps: int = Field(0, ge=0, description=(
+        "how many of its last control steps' commands (actions, before the motor noise) the policy sees "
+        "beside its senses: the efference copies a forward model predicts the delayed senses forward with. "
+        "With a sensory delay of N control steps, the last N commands make the delayed state Markov again "
+        "(the augmented state of Katsikopoulos & Engelbrecht 2003). 0: none (every earlier policy)"))
     target_size: Literal["drawn", "zone"] = Field("drawn", description=(
         "the target size the policy is shown: the drawn key's half-extents (what every earlier policy "
         "trained with), or those of the zone the keyboard accepts, the key's cell on a keyboard whose "
@@ -196,6 +206,7 @@ class TypingBatch:
         # what the policy senses of each arm, one entry per control step, as long as the delays need
         self.delay_steps = tuple(int(round(d / task.control_dt_s)) for d in task.sensory_delay_s)
         self._sensed = [deque(maxlen=max(self.delay_steps) + 1) for _ in range(n)] if max(self.delay_steps) else None
+        self.commands = np.zeros((n, task.efference_steps, C.N_JOINTS))  # the last commands, oldest first
         self.q_ready, _ = solve_fingertip(self.model, self.index, layout.to_thorax([0.0, 0.0, task.ready_height_m]),
                                           np.radians(READY_SEED_DEG))
 
@@ -257,6 +268,7 @@ class TypingBatch:
                 noise = np.radians(self.task.reset_noise_deg) * rng.standard_normal(C.N_JOINTS)
                 d.qpos[self.index.joint_qpos] = np.clip(self.q_ready + (noise if attempt < tries else 0.0), lo, hi)
             mujoco.mj_forward(kb.model, d)
+            self.commands[i] = 0.0
             self.state[i].press = PressState(armed=kb.keypad.ready(d))
             if self.state[i].armed:
                 if not (spread and attempt < tries) and self.task.start_motor == "hold":
@@ -349,7 +361,7 @@ class TypingBatch:
         return self.observe_all([i])[0]
 
     def observe_all(self, rows=None) -> np.ndarray:
-        """Observations of the slots `rows` (default all), (len(rows), OBS_SIZES[obs_layout])."""
+        """Observations of the slots `rows` (default all), (len(rows), obs_size(task))."""
         rows = range(self.n) if rows is None else rows
         if self._sensed is None:
             qa, da, site = self.index.joint_qpos, self.index.joint_dof, self.index.fingertip_site
@@ -372,6 +384,8 @@ class TypingBatch:
             armed = np.array([[float(self.state[i].armed)] for i in rows])
             half = np.stack([kb.half_extents[t] for kb, t in zip(kbs, targets)]) * HALF_EXTENT_SCALE
             parts += [self.activation[rows], self.excitation[rows], armed, half]
+        if self.task.efference_steps:
+            parts.append(self.commands[list(rows)].reshape(len(parts[0]), -1))
         return np.concatenate(parts, axis=1).astype(np.float32)
 
     def seed(self, seed: int) -> None:
@@ -400,6 +414,9 @@ class TypingBatch:
             hit, unstable = self._physics(i, actions[i], dt)
             if self._sensed is not None:
                 self.sense(i)
+            if self.task.efference_steps:
+                self.commands[i] = np.roll(self.commands[i], -1, axis=0)
+                self.commands[i, -1] = np.clip(actions[i], -1.0, 1.0)
             s.steps += 1
             if unstable:
                 # Unstable physics must never poison the replay buffer: restart the phrase.

@@ -54,7 +54,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from vkbd.env.core import OBS_SIZES, TaskConfig, TypingBatch
+from vkbd.env.core import TaskConfig, TypingBatch, obs_size
 from vkbd.env.curriculum import Curriculum, stage1_curriculum, stage2_curriculum
 from vkbd.env.stimuli import CorpusPassages, RandomKeys, load_corpus
 from vkbd.layout.schema import Layout
@@ -63,8 +63,8 @@ from vkbd.model import constants as C
 ENV_ID = "vkbd/Typing-v1"  # bumped when observation, motors or noise change (see Version history)
 
 
-def observation_space(obs_layout: str = "v2") -> gym.spaces.Box:
-    return gym.spaces.Box(-np.inf, np.inf, shape=(OBS_SIZES[obs_layout],), dtype=np.float32)
+def observation_space(task: TaskConfig | None = None) -> gym.spaces.Box:
+    return gym.spaces.Box(-np.inf, np.inf, shape=(obs_size(task or TaskConfig()),), dtype=np.float32)
 
 
 def action_space() -> gym.spaces.Box:
@@ -112,7 +112,7 @@ class TypingEnv(gym.Env):
         self.layout = layout or default_layout()
         self.task = task or TaskConfig()
         self.batch = make_batch(self.layout, condition, 1, self.task, corpus)
-        self.observation_space = observation_space(self.task.obs_layout)
+        self.observation_space = observation_space(self.task)
         self.action_space = action_space()
         self.render_mode = render_mode
         self._started = False

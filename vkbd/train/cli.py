@@ -206,6 +206,7 @@ def train_command(
     start_motor: Optional[str] = typer.Option(None, "--start-motor", help="motors at a phrase start: rest (the arm starts falling) or hold (holding the start posture against gravity); default {start_motor}"),
     start_motor_stages: Optional[str] = typer.Option(None, "--start-motor-stages", help="the stages whose phrases start with --start-motor: 1, 2 or 1,2; the others start at rest (default {start_motor_stages})"),
     sensory_delay: Optional[str] = typer.Option(None, "--sensory-delay", help="seconds until the policy senses its arm, PROPRIOCEPTION,VISION: joint state, fingertip (default {sensory_delay_s}: at once)"),
+    efference_copies: Optional[int] = typer.Option(None, "--efference-copies", help="the policy also sees its commands of the last N control steps (with --sensory-delay: as many as the longest delay's steps; default {efference_steps}: none)"),
     target_size: Optional[str] = typer.Option(None, "--target-size", help="the target size the policy is shown: drawn (the key as drawn) or zone (what the keyboard accepts: on a keyboard whose press rule gives each key its cell, the cell); default {target_size}"),
     passage_chars: Optional[str] = typer.Option(None, "--passage-chars", help="stage-2 passage lengths in characters, MIN,MAX (default {passage_chars}: the paper's)"),
     hidden: Optional[str] = typer.Option(None, "--hidden", help="hidden layer widths of actor and critics, e.g. 128,128 (default {hidden})"),
@@ -235,7 +236,7 @@ def train_command(
         "reward_step": reward_step, "n_envs": n_envs, "gradient_steps": _per_stage(gradient_steps, "--gradient-steps", "updates per vector step"),
         "learning_rate": learning_rate, "gamma": gamma, "ent_coef_init": ent_coef,
         "critic_warmup_steps": critic_warmup, "torch_threads": threads, "checkpoint_every_s": checkpoint_every,
-        "reset_spread": reset_spread, "reset_spread_stages": _stage_list(reset_spread_stages, "--reset-spread-stages"), "episode_end": episode_end, "start_motor": start_motor, "start_motor_stages": _stage_list(start_motor_stages, "--start-motor-stages"), "passage_chars": _passage_chars(passage_chars), "sensory_delay_s": _delays(sensory_delay), "target_size": target_size, "hidden": _widths(hidden), "critic_hidden": _widths(critic_hidden, "--critic-hidden"), "algorithm": algorithm, "batch_size": batch_size, "lab": lab or None,
+        "reset_spread": reset_spread, "reset_spread_stages": _stage_list(reset_spread_stages, "--reset-spread-stages"), "episode_end": episode_end, "start_motor": start_motor, "start_motor_stages": _stage_list(start_motor_stages, "--start-motor-stages"), "passage_chars": _passage_chars(passage_chars), "sensory_delay_s": _delays(sensory_delay), "efference_steps": efference_copies, "target_size": target_size, "hidden": _widths(hidden), "critic_hidden": _widths(critic_hidden, "--critic-hidden"), "algorithm": algorithm, "batch_size": batch_size, "lab": lab or None,
         "snapshot_eval_phrases": snapshot_eval,
     }
     given = {k: v for k, v in options.items() if v is not None}

@@ -49,6 +49,8 @@ class TrainConfig(BaseModel):
     passage_chars: tuple[PositiveInt, PositiveInt] = (20, 100)
     # (proprioception, vision): how late the arm's joint state and fingertip reach the policy (s)
     sensory_delay_s: tuple[float, float] = (0.0, 0.0)
+    # how many of its last commands the policy sees (efference copies: with a delay, what a forward model needs)
+    efference_steps: int = Field(0, ge=0)
     # the target size the policy is shown: the drawn key, or the zone the keyboard's press rule accepts
     target_size: Literal["drawn", "zone"] = "drawn"
     obs_layout: ObsLayout = "v2"
@@ -101,5 +103,5 @@ class TrainConfig(BaseModel):
                           obs_layout=self.obs_layout, keyboard_scales=self.keyboard_scales,
                           reset_spread=self.reset_spread if stage in self.reset_spread_stages else 0.0,
                           count_misses=self.lab, episode_end=self.episode_end, passage_chars=self.passage_chars,
-                          sensory_delay_s=self.sensory_delay_s, target_size=self.target_size,
+                          sensory_delay_s=self.sensory_delay_s, efference_steps=self.efference_steps, target_size=self.target_size,
                           start_motor=self.start_motor if stage in self.start_motor_stages else "rest")

@@ -14,7 +14,7 @@ import stable_baselines3
 import torch
 
 from vkbd import __version__
-from vkbd.env.core import OBS_SIZES, TaskConfig
+from vkbd.env.core import TaskConfig, obs_size
 from vkbd.model.arm import ArmConfig
 
 FORMAT = "vkbd-policy/2"
@@ -37,17 +37,19 @@ def policy_metadata(*, config: dict, condition: str, layout_name: str, press: di
         "layout": layout_name,
         "press": press,  # how the training keyboard detected a press (docs/layouts.md#key-presses)
         "obs_layout": task.obs_layout,
-        "obs_dim": OBS_SIZES[task.obs_layout], "act_dim": 7, "hidden": list(hidden),
+        "obs_dim": obs_size(task), "act_dim": 7, "hidden": list(hidden),
         "arm": arm.model_dump(mode="json"),
         "noise": task.noise.model_dump(),
         "control_dt_s": task.control_dt_s,
         # the stage-2 task the policy types with (rewards, episode length), not the geometry it trained on
-        # (start_motor only when held, sensory_delay_s only when not zero, target_size only when the zone:
-        # a record without them means rest, no delay and the drawn key, as every earlier policy trained)
+        # (start_motor only when held, sensory_delay_s and efference_steps only when not zero, target_size
+        # only when the zone: a record without them means rest, no delay, no efference copies and the drawn
+        # key, as every earlier policy trained)
         "task": task.model_dump(mode="json", include={"episode_s", "reward_step", "reward_correct",
                                                       "reward_wrong", "ready_height_m", "reset_noise_deg"}
                                 | ({"start_motor"} if task.start_motor != "rest" else set())
                                 | ({"sensory_delay_s"} if any(task.sensory_delay_s) else set())
+                                | ({"efference_steps"} if task.efference_steps else set())
                                 | ({"target_size"} if task.target_size != "drawn" else set())),
         "seed": seed,
         "stages": stages,

@@ -14,7 +14,7 @@ class TypingVecEnv(VecEnv):
 
     def __init__(self, batch: TypingBatch):
         self.batch = batch
-        super().__init__(batch.n, observation_space(batch.task.obs_layout), action_space())
+        super().__init__(batch.n, observation_space(batch.task), action_space())
         self._actions = None
         self.render_mode = None
 
