@@ -209,8 +209,29 @@ def test_the_fast_path_types_exactly_what_the_full_press_check_does(condition, m
 
     fast = episodes()
     assert sum(e[0] >= 0 for job in fast for e in job) >= 3  # it pressed keys
-    monkeypatch.setattr(Keypad, "idle", lambda self, s, h: False)
+    monkeypatch.setattr(Keypad, "idle_band", lambda self, s: (np.inf, -np.inf))
     assert episodes() == fast
+
+
+@pytest.mark.parametrize("condition", ["mid-air", "surface"])
+def test_the_fingertip_height_sensor_is_the_fingertip_above_the_key_plane(condition):
+    """The fast path reads MuJoCo's keyboard-frame sensor; the press check computes the same height from
+    the site position the step left in the data."""
+    import mujoco
+
+    from vkbd.env.press import HEIGHT_SLACK_M, Keypad
+    from vkbd.model.compile import SceneIndex, compile_model
+
+    lay = default_layout()
+    model = compile_model(lay, condition)
+    index = SceneIndex.of(model, lay)
+    keypad, d = Keypad(lay, index), mujoco.MjData(model)
+    rng = np.random.default_rng(1)
+    for _ in range(500):
+        d.ctrl[:] = rng.uniform(-0.5, 0.5, model.nu)
+        mujoco.mj_step(model, d)
+        height = float(d.site_xpos[index.fingertip_site] @ keypad.normal) - keypad.plane
+        assert abs(d.sensordata[index.fingertip_height] - height) < HEIGHT_SLACK_M / 1000
 
 
 @pytest.mark.parametrize("condition", ["mid-air", "surface"])

@@ -471,17 +471,20 @@ class TypingBatch:
         hit: Hit | None = None
         sub = 0
         keypad = self.keyboards[s.keyboard].keypad
-        tip, normal = d.site_xpos[self.index.fingertip_site], keypad.normal  # tip: a view that follows d
+        sensed, k = d.sensordata, self.index.fingertip_height  # the fingertip's height after each mj_step
+        lo, hi = keypad.idle_band(s.press) if keypad.fingertip else (0.0, 0.0)
         for sub in range(self.substeps):
             d.ctrl[:] = acts[sub]
             mujoco.mj_step(model, d)
             # fast paths: nothing can register or re-arm in this physics step
             if keypad.fingertip:
-                if keypad.idle(s.press, float(tip @ normal)):
+                if lo < sensed[k] <= hi:
                     continue
             elif d.ncon == 0 and s.armed:  # the paper's rule: nothing touches, nothing to re-arm
                 continue
             h = self.register_contacts(i, (s.steps * self.substeps + sub + 1) * dt)
+            if keypad.fingertip:
+                lo, hi = keypad.idle_band(s.press)
             if s.releasing and s.armed:  # released: that ends the episode of the last press
                 self.settle(i, sub + 1)
                 break

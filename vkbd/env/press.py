@@ -27,6 +27,7 @@ from vkbd.model import constants as C
 from vkbd.model.compile import SceneIndex
 
 LIFT_OFF_M = 0.005
+HEIGHT_SLACK_M = 1e-9
 
 
 @dataclass
@@ -55,7 +56,7 @@ class Keypad:
         self.R = layout.rotation()
         self.origin = np.asarray(layout.pose.position_m, dtype=float)
         self.normal = self.R[:, 2].copy()
-        plane = float(self.origin @ self.normal)
+        self.plane = plane = float(self.origin @ self.normal)
         self.touch_at = plane + C.FINGERTIP_RADIUS_M  # fingertip-centre height where the sphere meets the plane
         self.armed_above = self.touch_at + LIFT_OFF_M
         self.margin = layout.cell_margin() if self.rule.zone == "cell" else 0.0
@@ -83,12 +84,16 @@ class Keypad:
         the phrase's first presses)."""
         return self.fingertip_clear(d) and not self.touching(d)
 
-    def idle(self, s: PressState, height: float) -> bool:
-        """Fingertip presses: can nothing change this physics step, with the fingertip centre at `height`
-        along the normal? (The batch's fast path; `step` gives the same answer, slower.)"""
-        if s.armed:
-            return height > self.touch_at and s.low_point is None
-        return height <= self.armed_above
+    def idle_band(self, s: PressState) -> tuple[float, float]:
+        """Fingertip presses: the fingertip-centre heights above the key plane (lo, hi] at which nothing can
+        change in a physics step, for press state `s` (the batch's fast path, read from the fingertip's
+        keyboard-frame sensor; `step` gives the same answer, slower). Narrowed by `HEIGHT_SLACK_M` so that
+        the sensor's and `step`'s roundings (1e-16 m apart) never disagree about a step."""
+        if not s.armed:
+            return -np.inf, self.armed_above - self.plane - HEIGHT_SLACK_M
+        if s.low_point is None:
+            return self.touch_at - self.plane + HEIGHT_SLACK_M, np.inf
+        return np.inf, -np.inf  # a lowest-point tap in progress: every step counts
 
     def step(self, s: PressState, d: mujoco.MjData) -> Press | None:
         """After one physics step: the press that registered, if any (updates `s`)."""

@@ -114,6 +114,11 @@ def build_spec(layout: Layout, condition: Condition = "mid-air", arm: ArmConfig 
     spec.worldbody.add_camera(name="overview", pos=eye.tolist(), quat=_quat_from_matrix(cam_R), fovy=50)
     spec.worldbody.add_light(pos=[0.3, -0.3, 1.0], dir=[0, 0.3, -1], diffuse=[0.9, 0.9, 0.9])
     spec.visual.headlight.ambient = [0.35, 0.35, 0.35]
+    # The fingertip in the keyboard's frame, computed by MuJoCo in each step's forward pass (with the site
+    # positions the step leaves in the data): the press check reads one number per physics step.
+    spec.add_sensor(name=C.FINGERTIP_ON_KEYBOARD_SENSOR, type=mujoco.mjtSensor.mjSENS_FRAMEPOS,
+                    objtype=mujoco.mjtObj.mjOBJ_SITE, objname=C.FINGERTIP_SITE,
+                    reftype=mujoco.mjtObj.mjOBJ_XBODY, refname=C.KEYBOARD_BODY)
     return spec
 
 
@@ -128,6 +133,7 @@ class SceneIndex:
     joint_qpos: np.ndarray  # qpos address of each arm joint, in JOINTS order
     joint_dof: np.ndarray
     fingertip_site: int
+    fingertip_height: int  # index into sensordata: the fingertip centre's height above the keyboard plane
     geom_key: np.ndarray  # geom id -> key index in layout.keys, -1 otherwise
     geom_is_keyboard: np.ndarray  # key or surface geom
     geom_is_arm: np.ndarray
@@ -147,6 +153,8 @@ class SceneIndex:
             joint_qpos=np.array([model.jnt_qposadr[j] for j in jids]),
             joint_dof=np.array([model.jnt_dofadr[j] for j in jids]),
             fingertip_site=mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, C.FINGERTIP_SITE),
+            fingertip_height=int(model.sensor_adr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR,
+                                                                    C.FINGERTIP_ON_KEYBOARD_SENSOR)]) + 2,
             geom_key=geom_key,
             geom_is_keyboard=is_kb,
             geom_is_arm=(model.geom_contype & C.ARM_CONTYPE).astype(bool),

@@ -39,4 +39,5 @@ KEYBOARD_CONAFFINITY = 1
 FINGERTIP_SITE = "fingertip"
 KEY_BODY_PREFIX = "key_"
 KEYBOARD_BODY = "keyboard"
+FINGERTIP_ON_KEYBOARD_SENSOR = "fingertip_on_keyboard"  # the fingertip site in the keyboard's frame (z: height)
 SURFACE_GEOM = "surface"
