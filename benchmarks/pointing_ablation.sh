@@ -9,6 +9,7 @@
 #   vr-2ms    the same, noise drawn every 2 ms physics step (what the shipped policies trained with)
 #   vr-40ms   the same, noise held 40 ms (sim-mpc's control step)
 #   paper-2ms the paper's press rule (any arm body), noise every 2 ms: the shipped model
+#   vr-20ms-delay  vr-20ms sensing the joints 60 ms and the fingertip 100 ms late, with the last 5 commands
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-runs/lab}
@@ -32,6 +33,7 @@ flags() {
     vr-20ms) echo "$common --noise-interval 0.02" ;;
     vr-2ms|paper-2ms) echo "$common --noise-interval 0.002" ;;
     vr-40ms) echo "$common --noise-interval 0.04" ;;
+    vr-20ms-delay) echo "$common --noise-interval 0.02 --sensory-delay 0.06,0.1 --efference-copies 5" ;;
     *) echo "unknown variant $1" >&2; exit 2 ;;
   esac
 }
