@@ -34,12 +34,13 @@ ObsLayout = Literal["v1", "v2"]
 OBS_SIZES: dict[str, int] = {"v1": 24, "v2": 41}  # v1: the paper's Table 2; v2 adds actuator, armed, key size
 OBS_SIZE = OBS_SIZES["v2"]
 
+QVEL_SCALE = 0.1  # joint velocities (rad/s) are multiplied by this in the observation
+HALF_EXTENT_SCALE = 10.0  # target half-extents (m) are multiplied by this in the observation
+
 
 def obs_size(task: "TaskConfig") -> int:
     """The observation's length: its layout's values, then the efference copies of the last commands."""
     return OBS_SIZES[task.obs_layout] + C.N_JOINTS * task.efference_steps
-QVEL_SCALE = 0.1  # joint velocities (rad/s) are multiplied by this in the observation
-HALF_EXTENT_SCALE = 10.0  # target half-extents (m) are multiplied by this in the observation
 
 
 def check_passage_chars(v: tuple[int, int]) -> tuple[int, int]:
@@ -471,14 +472,14 @@ class TypingBatch:
         hit: Hit | None = None
         sub = 0
         keypad = self.keyboards[s.keyboard].keypad
-        sensed, k = d.sensordata, self.index.fingertip_height  # the fingertip's height after each mj_step
+        sensor, k = d.sensordata, self.index.fingertip_height  # the fingertip's height after each mj_step
         lo, hi = keypad.idle_band(s.press) if keypad.fingertip else (0.0, 0.0)
         for sub in range(self.substeps):
             d.ctrl[:] = acts[sub]
             mujoco.mj_step(model, d)
             # fast paths: nothing can register or re-arm in this physics step
             if keypad.fingertip:
-                if lo < sensed[k] <= hi:
+                if lo < sensor[k] <= hi:
                     continue
             elif d.ncon == 0 and s.armed:  # the paper's rule: nothing touches, nothing to re-arm
                 continue
