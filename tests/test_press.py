@@ -230,7 +230,7 @@ def test_the_fingertip_height_sensor_is_the_fingertip_above_the_key_plane(condit
     for _ in range(500):
         d.ctrl[:] = rng.uniform(-0.5, 0.5, model.nu)
         mujoco.mj_step(model, d)
-        height = float(d.site_xpos[index.fingertip_site] @ keypad.normal) - keypad.plane
+        height = float((d.site_xpos[index.fingertip_site] - keypad.origin) @ keypad.normal)
         assert abs(d.sensordata[index.fingertip_height] - height) < HEIGHT_SLACK_M / 1000
 
 

@@ -416,7 +416,7 @@ class TypingBatch:
             if self._sensed is not None:
                 self.sense(i)
             if self.task.efference_steps:
-                self.commands[i] = np.roll(self.commands[i], -1, axis=0)
+                self.commands[i, :-1] = self.commands[i, 1:]
                 self.commands[i, -1] = np.clip(actions[i], -1.0, 1.0)
             s.steps += 1
             if unstable:

@@ -56,11 +56,14 @@ class Keypad:
         self.R = layout.rotation()
         self.origin = np.asarray(layout.pose.position_m, dtype=float)
         self.normal = self.R[:, 2].copy()
-        self.plane = plane = float(self.origin @ self.normal)
+        plane = float(self.origin @ self.normal)
         self.touch_at = plane + C.FINGERTIP_RADIUS_M  # fingertip-centre height where the sphere meets the plane
         self.armed_above = self.touch_at + LIFT_OFF_M
         self.margin = layout.cell_margin() if self.rule.zone == "cell" else 0.0
         self.fingertip = self.rule.bodies == "fingertip"
+        # the fast path's idle bands (heights above the plane): disarmed, and armed with no tap in progress
+        self._disarmed_band = (-np.inf, C.FINGERTIP_RADIUS_M + LIFT_OFF_M - HEIGHT_SLACK_M)
+        self._armed_band = (C.FINGERTIP_RADIUS_M + HEIGHT_SLACK_M, np.inf)
 
     def to_keyboard_xy(self, p: np.ndarray) -> np.ndarray:
         return ((p - self.origin) @ self.R)[:2]
@@ -90,9 +93,9 @@ class Keypad:
         keyboard-frame sensor; `step` gives the same answer, slower). Narrowed by `HEIGHT_SLACK_M` so that
         the sensor's and `step`'s roundings (1e-16 m apart) never disagree about a step."""
         if not s.armed:
-            return -np.inf, self.armed_above - self.plane - HEIGHT_SLACK_M
+            return self._disarmed_band
         if s.low_point is None:
-            return self.touch_at - self.plane + HEIGHT_SLACK_M, np.inf
+            return self._armed_band
         return np.inf, -np.inf  # a lowest-point tap in progress: every step counts
 
     def step(self, s: PressState, d: mujoco.MjData) -> Press | None:
