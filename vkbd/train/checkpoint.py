@@ -97,12 +97,21 @@ def load_buffer(rb, path: Path) -> None:
         rb.pos, rb.full = int(z["pos"]), bool(z["full"])
 
 
+def _load_optimizer(optimizer: torch.optim.Optimizer, saved: dict) -> None:
+    """The saved moments and step counts; how the optimiser steps (fused or not) stays as built, so a
+    checkpoint written by a run without the fused update resumes with it."""
+    fused = [group.get("fused") for group in optimizer.param_groups]
+    optimizer.load_state_dict(saved)
+    for group, f in zip(optimizer.param_groups, fused):
+        group["fused"] = f
+
+
 def load_checkpoint(ckpt: Path, model: SAC, with_buffer: bool = True) -> dict:
     """Networks, optimisers, entropy coefficient (and the replay buffer and counters) from `ckpt`."""
     nets = torch.load(ckpt / "nets.pt", weights_only=True)
     model.policy.load_state_dict(nets["policy"])
-    model.actor.optimizer.load_state_dict(nets["actor_opt"])
-    model.critic.optimizer.load_state_dict(nets["critic_opt"])
+    _load_optimizer(model.actor.optimizer, nets["actor_opt"])
+    _load_optimizer(model.critic.optimizer, nets["critic_opt"])
     with torch.no_grad():
         model.log_ent_coef.copy_(nets["log_ent_coef"])
     model.ent_coef_optimizer.load_state_dict(nets["ent_opt"])

@@ -117,7 +117,8 @@ def stage_seed(cfg: TrainConfig, stage: int) -> int:
 
 def make_learner(cfg: TrainConfig, env: TypingVecEnv, seed: int) -> SAC:
     """SB3's SAC, or sb3-contrib's CrossQ (a SAC without target networks whose critics see the batch's
-    states and next states in one batch-renormalised pass): the same actor, buffer and entropy tuning."""
+    states and next states in one batch-renormalised pass): the same actor, buffer and entropy tuning.
+    CrossQ runs with the cheaper update of vkbd.train.fast_crossq (the same arithmetic)."""
     net_arch = list(cfg.hidden) if cfg.critic_hidden is None else \
         dict(pi=list(cfg.hidden), qf=list(cfg.critic_hidden))
     common = dict(learning_rate=cfg.learning_rate, buffer_size=cfg.buffer_size,
@@ -127,7 +128,12 @@ def make_learner(cfg: TrainConfig, env: TypingVecEnv, seed: int) -> SAC:
     if cfg.algorithm == "crossq":
         from sb3_contrib import CrossQ
 
-        return CrossQ("MlpPolicy", env, **common)
+        from vkbd.train.fast_crossq import fused_adam_kwargs, use_fast_batch_renorm
+
+        common["policy_kwargs"]["optimizer_kwargs"] = fused_adam_kwargs()
+        model = CrossQ("MlpPolicy", env, **common)
+        use_fast_batch_renorm(model.policy)
+        return model
     return SAC("MlpPolicy", env, tau=cfg.tau, **common)
 
 
