@@ -439,7 +439,7 @@ def test_motor_noise_is_on_the_excitation_with_its_statistics():
     for _ in range(600):
         e0, a0 = b.excitation[0].copy(), b.activation[0].copy()
         b.actuate(0, np.full(7, 0.5))
-        U = b._period[2]
+        U = b.period_excitation[0].copy()
         draws.append(U)
         assert b.activation[0] == pytest.approx(filt.state_after(10, e0, a0, U)[1])
     U = np.concatenate(draws)  # one excitation per physics step
@@ -453,7 +453,7 @@ def test_motor_noise_is_on_the_excitation_with_its_statistics():
                             QUIET.model_copy(update={"noise": MotorNoise(interval_s=0.002)}))
     every_step.begin_phrase(0)
     every_step.actuate(0, np.full(7, 0.5))
-    assert len(np.unique(every_step._period[2][:, 0])) == 10  # a draw per physics step
+    assert len(np.unique(every_step.period_excitation[0][:, 0])) == 10  # a draw per physics step
     instant = make_batch(default_layout(), "mid-air", 1,
                          QUIET.model_copy(update={"noise": MotorNoise.for_actuator("instant")}),
                          arm=ArmConfig(motor=MotorModel(actuator="instant")))

@@ -266,7 +266,7 @@ def test_the_shipped_policies_type_the_recorded_touches_for_the_same_seed(condit
 def _scripted(b, monkeypatch, points):
     """Each control step puts the fingertip at the next point (keyboard frame) and reads the press there."""
     path = iter(points)
-    monkeypatch.setattr(b, "_physics", lambda i, action, dt: (_place(b, next(path)), False))
+    monkeypatch.setattr(b, "_physics", lambda i, dt: (_place(b, next(path)), False))
 
 
 def _phrase(b, lay, labels):
@@ -336,8 +336,7 @@ def test_each_character_of_a_seeded_job_draws_from_its_own_seed(monkeypatch):
         g = lay.key("g")
         path = iter([[g.x, g.y, 0.03]] * approach_steps + [[g.x, g.y, 0.002]])
 
-        def physics(i, action, dt):
-            b.actuate(i, action)  # draws this period's motor noise, as the physics does
+        def physics(i, dt):  # the step drew this period's motor noise before it
             return _place(b, next(path)), False
 
         monkeypatch.setattr(b, "_physics", physics)

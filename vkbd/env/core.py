@@ -203,6 +203,10 @@ class TypingBatch:
         self.filter = ActivationFilter(self.arm.motor, self.model.opt.timestep, self.substeps)
         self.excitation = np.zeros((n, C.N_JOINTS))  # filter state 1 (instant motors: the applied control)
         self.activation = np.zeros((n, C.N_JOINTS))  # filter state 2: the torque fraction the motors apply
+        # each slot's last control period: the motor state it began with, its excitations, its activations
+        self.period_start = np.zeros((n, 2, C.N_JOINTS))
+        self.period_excitation = np.zeros((n, self.substeps, C.N_JOINTS))
+        self.period_activation = np.zeros((n, self.substeps, C.N_JOINTS))
         self.physics_steps = 0  # mj_step calls so far (benchmarks/simulate_throughput.py)
         # what the policy senses of each arm, one entry per control step, as long as the delays need
         self.delay_steps = tuple(int(round(d / task.control_dt_s)) for d in task.sensory_delay_s)
@@ -301,29 +305,44 @@ class TypingBatch:
         mujoco.mj_forward(model, d)
 
     def actuate(self, i: int, action: np.ndarray) -> np.ndarray:
-        """The activation of every physics step of this control period, (substeps, joints); advances the
-        motor state to the period's end (`settle` corrects it when the period is cut short).
+        """The activation of every physics step of slot i's control period, (substeps, joints); see
+        `actuate_rows`."""
+        self.actuate_rows([i], np.asarray(action, dtype=float)[None])
+        return self.period_activation[i].copy()
+
+    def actuate_rows(self, rows: list[int], actions: np.ndarray) -> None:
+        """Plan the control period of the slots `rows` (actions: one row each): the activation of each
+        physics step into `period_activation`; advances their motor state to the period's end (`settle`
+        corrects it when a period is cut short).
 
         The noise of eq. (1), each draw held for its interval (`MotorNoise.interval_s`), perturbs the
-        torque command (instant motors) or the excitation before the filter (second-order).
+        torque command (instant motors) or the excitation before the filter (second-order). Each slot
+        draws from its own generator, so planning the slots together gives each the draws and the motor
+        state that planning it alone would.
         """
-        U = self.task.noise.apply(action, self.noise.period(i, self.rngs[i], self.substeps))
+        K = self.substeps
+        z = np.stack([self.noise.period(i, self.rngs[i], K) for i in rows], axis=1)  # (2, rows, K, joints)
+        U = self.task.noise.apply(actions[:, None, :], z)
+        self.period_excitation[rows] = U
         if not self.second_order:
-            self._instant_period = U
-            self.excitation[i] = self.activation[i] = U[-1]
-            return U
-        self._period = (self.excitation[i].copy(), self.activation[i].copy(), U)
-        acts, self.excitation[i], self.activation[i] = self.filter.trajectory(*self._period)
-        return acts
+            self.period_activation[rows] = U
+            self.excitation[rows] = self.activation[rows] = U[:, -1]
+            return
+        start = np.stack([self.excitation[rows], self.activation[rows]], axis=1)
+        self.period_start[rows] = start
+        out = self.filter.period @ np.concatenate([start, U], axis=1)  # every slot's period at once
+        self.period_activation[rows] = out[:, :K]
+        self.excitation[rows], self.activation[rows] = out[:, K], out[:, K + 1]
 
     def settle(self, i: int, physics_steps: int) -> None:
         """The motor state after only `physics_steps` of the period (a hit ended the episode there); the
         next movement starts with a fresh noise draw."""
         self.noise.restart(i)
         if not self.second_order:
-            self.excitation[i] = self.activation[i] = self._instant_period[physics_steps - 1]
+            self.excitation[i] = self.activation[i] = self.period_excitation[i, physics_steps - 1]
         else:
-            self.excitation[i], self.activation[i] = self.filter.state_after(physics_steps, *self._period)
+            self.excitation[i], self.activation[i] = self.filter.state_after(
+                physics_steps, *self.period_start[i], self.period_excitation[i])
 
     # ---- task -------------------------------------------------------------------------------
     def target(self, i: int) -> int:
@@ -408,11 +427,12 @@ class TypingBatch:
         infos: list[dict] = [{} for _ in range(n)]
         hits: list[Hit] = []
         dt = self.model.opt.timestep
-        for i in range(n):
+        rows = [i for i in range(n) if (active is None or active[i]) and not self.state[i].finished]
+        if rows:
+            self.actuate_rows(rows, actions[rows])
+        for i in rows:
             s = self.state[i]
-            if (active is not None and not active[i]) or s.finished:
-                continue
-            hit, unstable = self._physics(i, actions[i], dt)
+            hit, unstable = self._physics(i, dt)
             if self._sensed is not None:
                 self.sense(i)
             if self.task.efference_steps:
@@ -464,11 +484,11 @@ class TypingBatch:
         if s.seed is not None and s.pos < len(s.sequence):
             self.rngs[i] = np.random.default_rng((*s.seed, s.pos))
 
-    def _physics(self, i: int, action: np.ndarray, dt: float) -> tuple[Hit | None, bool]:
-        """Step slot i through one control period; stage 2 stops at the first hit. (hit, unstable)."""
+    def _physics(self, i: int, dt: float) -> tuple[Hit | None, bool]:
+        """Step slot i through its planned control period; stage 2 stops at the first hit. (hit, unstable)."""
         s, d = self.state[i], self.datas[i]
         model = self.keyboards[s.keyboard].model
-        acts = self.actuate(i, action)
+        acts = self.period_activation[i]  # planned by `actuate_rows`
         hit: Hit | None = None
         sub = 0
         keypad = self.keyboards[s.keyboard].keypad
@@ -495,7 +515,7 @@ class TypingBatch:
                     self.settle(i, sub + 1)
                     break  # the first hit ends the episode
         self.physics_steps += sub + 1
-        return hit, not np.all(np.isfinite(d.qacc))
+        return hit, not np.isfinite(d.qacc).all()
 
     def _end_episode(self, i: int, out: Outcome, hit: Hit | None, info: dict) -> None:
         s = self.state[i]

@@ -153,8 +153,12 @@ def structural_problems(keys: list[Key], invalid_labels: set[str] = frozenset())
     if SPACE not in seen and SPACE not in invalid_labels:
         problems.append("layout has no 'space' key")
     outlines = [k.outline() for k in keys]
+    centres = np.array([[k.x, k.y] for k in keys], dtype=float).reshape(-1, 2)
+    reach = np.array([np.linalg.norm(o - c, axis=1).max() for o, c in zip(outlines, centres)])
+    # only keys whose circumscribed circles meet can overlap: the exact test for those pairs alone
+    near = np.linalg.norm(centres[:, None] - centres[None], axis=-1) < reach[:, None] + reach[None] + 1e-9
     for i in range(len(keys)):
-        for j in range(i + 1, len(keys)):
+        for j in np.flatnonzero(near[i, i + 1:]) + i + 1:
             d = geometry.overlap_depth(outlines[i], outlines[j])
             if d > 1e-9:
                 problems.append(f"keys {keys[i].label!r} and {keys[j].label!r} overlap by {d * 1000:.1f} mm")

@@ -33,7 +33,7 @@ from vkbd.simulate import pool
 from vkbd.simulate.hands import LEFT, RIGHT, plan_jobs
 
 BETA = 141.28 / 170.0  # hand-alternating / same-hand IKI ratio for non-touch-typists (Feit et al. 2016)
-CHUNK = 32  # (phrase, repeat) pairs per task
+MIN_CHUNK = 32  # (phrase, repeat) pairs per task at least; a task is one batch, whose slots refill
 MAX_SLOTS = 64  # arms per hand and batch
 POLICY_ROWS = 2 * MAX_SLOTS  # the policy always sees this many rows (padded): same shape, same arithmetic
 # Presses a hand makes before its share of a phrase, not recorded, on the key under its start (the keyboard's
@@ -236,6 +236,13 @@ def phrase_row(dataset, participant, condition, phrase_id, repeat, stimulus, tou
                 iki_ms=metrics.mean_iki_ms(times))
 
 
+def chunk_size(n_items: int, workers: int) -> int:
+    """Items per task: one task per worker, so that each batch's slots refill from its queue and only the
+    last jobs of a worker type with a part of its arms (traces do not depend on it: every job reseeds its
+    slot, and the policy sees a fixed number of rows)."""
+    return max(MIN_CHUNK, math.ceil(n_items / max(1, workers)))
+
+
 def simulate(layout: Layout, phrases: list[str], policy: LoadedPolicy | str | os.PathLike, cfg: SimConfig,
              progress=None):
     """Simulate every phrase `cfg.repeats` times; returns (touches, phrases) DataFrames. A policy directory
@@ -244,8 +251,9 @@ def simulate(layout: Layout, phrases: list[str], policy: LoadedPolicy | str | os
     if not isinstance(policy, LoadedPolicy):
         policy = load_policy(policy, cfg.condition)
     items = [(pid, r, p) for r in range(cfg.repeats) for pid, p in enumerate(phrases)]
-    tasks = [(layout, str(policy.directory), cfg, items[i:i + CHUNK]) for i in range(0, len(items), CHUNK)]
-    workers = cfg.workers or min(len(tasks), os.cpu_count() or 1)
+    workers = cfg.workers or min(math.ceil(len(items) / MIN_CHUNK), os.cpu_count() or 1)
+    chunk = chunk_size(len(items), workers)
+    tasks = [(layout, str(policy.directory), cfg, items[i:i + chunk]) for i in range(0, len(items), chunk)]
     if workers <= 1:
         outputs = [simulate_chunk(t, on_chars=progress) for t in tasks]
     else:
