@@ -10,6 +10,8 @@
 #   vr-40ms   the same, noise held 40 ms (sim-mpc's control step)
 #   paper-2ms the paper's press rule (any arm body), noise every 2 ms: the shipped model
 #   vr-20ms-delay  vr-20ms sensing the joints 60 ms and the fingertip 100 ms late, with the last 5 commands
+#   vr-20ms-noise2x  vr-20ms with both noise sds doubled (0.206 signal-dependent, 0.370 constant)
+#   vr-20ms-noise0  vr-20ms without motor noise
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-runs/lab}
@@ -34,6 +36,8 @@ flags() {
     vr-2ms|paper-2ms) echo "$common --noise-interval 0.002" ;;
     vr-40ms) echo "$common --noise-interval 0.04" ;;
     vr-20ms-delay) echo "$common --noise-interval 0.02 --sensory-delay 0.06,0.1 --efference-copies 5" ;;
+    vr-20ms-noise2x) echo "$common --noise-interval 0.02 --noise-signal 0.206 --noise-constant 0.37" ;;
+    vr-20ms-noise0) echo "$common --noise-interval 0.02 --noise-signal 0 --noise-constant 0" ;;
     *) echo "unknown variant $1" >&2; exit 2 ;;
   esac
 }
