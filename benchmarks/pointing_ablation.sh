@@ -12,6 +12,8 @@
 #   vr-20ms-delay  vr-20ms sensing the joints 60 ms and the fingertip 100 ms late, with the last 5 commands
 #   vr-20ms-noise2x  vr-20ms with both noise sds doubled (0.206 signal-dependent, 0.370 constant)
 #   vr-20ms-noise0  vr-20ms without motor noise
+#   vr-20ms-phrase  vr-20ms with a whole sequence of taps as one episode (`--episode-end phrase`, as the typing policy)
+#   vr-20ms-phrase-spread  the same with half the stage-1 starts spread over the joint ranges (as the typing policy)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-runs/lab}
@@ -38,6 +40,8 @@ flags() {
     vr-20ms-delay) echo "$common --noise-interval 0.02 --sensory-delay 0.06,0.1 --efference-copies 5" ;;
     vr-20ms-noise2x) echo "$common --noise-interval 0.02 --noise-signal 0.206 --noise-constant 0.37" ;;
     vr-20ms-noise0) echo "$common --noise-interval 0.02 --noise-signal 0 --noise-constant 0" ;;
+    vr-20ms-phrase) echo "$common --noise-interval 0.02 --episode-end phrase" ;;
+    vr-20ms-phrase-spread) echo "$common --noise-interval 0.02 --episode-end phrase --reset-spread 0.5 --reset-spread-stages 1" ;;
     *) echo "unknown variant $1" >&2; exit 2 ;;
   esac
 }
@@ -58,6 +62,6 @@ for v in "${VARIANTS[@]}"; do
   python benchmarks/fitts.py --condition mid-air --policy "$OUT/$v/policy" --layout "$(layout_of "$v")" > "$OUT/$v.fitts.txt"
 done
 for v in "${VARIANTS[@]}"; do
-  printf '%-11s %s | %s | %s\n' "$v" "$(tail -n 1 "$OUT/$v.fitts.txt")" \
+  printf '%-22s %s | %s | %s\n' "$v" "$(tail -n 1 "$OUT/$v.fitts.txt")" \
     "$(grep '^errors by W' "$OUT/$v.fitts.txt")" "$(grep '^peak speed' "$OUT/$v.fitts.txt")"
 done
