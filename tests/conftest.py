@@ -70,31 +70,31 @@ def assert_user_error(proc, *fragments):
         assert f in proc.stderr, (f, proc.stderr)
 
 
-# The options of `make policies` per condition (Makefile): what the shipped policies were trained with.
-SHIPPED_TRAINING = {
-    "mid-air": {"hidden": [128, 128], "noise": {"signal_sd": 0.103, "constant_sd": 0.185, "interval_s": 0.02},
-                "reset_spread": 0.5, "reset_spread_stages": [1], "episode_end": "phrase",
-                "algorithm": "crossq", "learning_rate": 1e-3, "layout": "layouts/dudley2019-hex-fingertip.json",
-                "target_size": "zone"},
-    "surface": {"algorithm": "crossq", "learning_rate": 1e-3, "layout": "layouts/dudley2019-hex-fingertip.json",
-                "target_size": "zone"},
-}
+def shipped_training(condition: str):
+    """The training configuration the shipped policy of `condition` records (`policies/<condition>`): the
+    set-up the tests' untrained policies are built with, so they follow whatever ships."""
+    import json
+
+    from vkbd.paths import shipped_policy_dir
+    from vkbd.train.config import TrainConfig
+
+    meta = json.loads((shipped_policy_dir(condition) / "metadata.json").read_text())
+    return TrainConfig.model_validate(meta["config"])
 
 
 def export_untrained_policy(directory: Path, condition: str = "mid-air") -> Path:
     """An untrained actor exported exactly as `vkbd train` exports a shipped policy: observation v2, the
-    default (second-order) arm record, the shipped policy's training options (networks, noise), the
-    metadata writer of vkbd.train."""
+    default (second-order) arm record, the shipped policy's recorded training configuration (networks,
+    noise, keyboard, target size), the metadata writer of vkbd.train."""
     import torch
 
     from vkbd.layout import default_layout
     from vkbd.policy.actor import Actor
     from vkbd.policy.io import save_policy
-    from vkbd.train.config import TrainConfig
     from vkbd.train.metadata import policy_metadata
 
     torch.manual_seed(0)
-    cfg = TrainConfig(condition=condition, **SHIPPED_TRAINING[condition])
+    cfg = shipped_training(condition)
     task = cfg.task(2)
     stages = {"1": {"steps": 0, "tolerance_m": 0.0125, "success_rate": 0.0, "converged": False, "wall_s": 0.0},
               "2": {"steps": 0, "tolerance_m": 0.0, "success_rate": 0.0, "wall_s": 0.0}}

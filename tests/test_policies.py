@@ -216,3 +216,19 @@ def test_make_policies_runs_the_commands_the_shipped_policies_record(condition):
     meta = load_policy(shipped_policy_dir(condition), condition).metadata
     recorded = _without_outputs(meta["command"])
     assert len(ours) == 1 and _without_outputs(ours[0]) == recorded
+
+
+def test_the_tests_untrained_policy_is_set_up_as_the_shipped_one(random_policy):
+    """Simulation, sweep and CLI tests run `random_policy`: it must record the shipped policy's observation,
+    arm, task and training options, so they exercise the model that ships."""
+    import json
+
+    from vkbd.paths import shipped_policy_dir
+    from vkbd.train.config import TrainConfig
+
+    shipped = json.loads((shipped_policy_dir("mid-air") / "metadata.json").read_text())
+    ours = json.loads((random_policy / "metadata.json").read_text())
+    for key in ("obs_dim", "act_dim", "hidden", "arm", "task"):
+        assert ours[key] == shipped[key], key
+    # options added since the shipped run are recorded at their defaults, which it trained with
+    assert TrainConfig.model_validate(ours["config"]) == TrainConfig.model_validate(shipped["config"])
