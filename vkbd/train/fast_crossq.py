@@ -1,7 +1,7 @@
 """CrossQ's update made cheaper on a CPU, with the same arithmetic.
 
 Two costs of sb3-contrib's CrossQ update on one CPU thread that its algorithm does not need
-(benchmarks/learner_update.py measures both):
+(benchmarks/learner_update.py times the update with both removed against sb3-contrib's):
 
 - its batch renormalisation takes the batch variance with `Tensor.var(dim=0)`, which on a CPU is about
   six times slower than the same sum of squared deviations written out (a tenth of a training run);
