@@ -14,6 +14,8 @@
 #   vr-20ms-noise0  vr-20ms without motor noise
 #   vr-20ms-phrase  vr-20ms with a whole sequence of taps as one episode (`--episode-end phrase`, as the typing policy)
 #   vr-20ms-phrase-spread  the same with half the stage-1 starts spread over the joint ranges (as the typing policy)
+#   vr-20ms-phrase-spread-effort  the same with User-in-the-Box's neural effort cost (1e-4 x the sum of squared commands)
+#   vr-20ms-phrase-spread-effort100x  the same with a 100 times heavier effort cost (1e-2): where effort weighs as time does
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-runs/lab}
@@ -42,6 +44,8 @@ flags() {
     vr-20ms-noise0) echo "$common --noise-interval 0.02 --noise-signal 0 --noise-constant 0" ;;
     vr-20ms-phrase) echo "$common --noise-interval 0.02 --episode-end phrase" ;;
     vr-20ms-phrase-spread) echo "$common --noise-interval 0.02 --episode-end phrase --reset-spread 0.5 --reset-spread-stages 1" ;;
+    vr-20ms-phrase-spread-effort) echo "$(flags vr-20ms-phrase-spread) --effort-weight 1e-4" ;;
+    vr-20ms-phrase-spread-effort100x) echo "$(flags vr-20ms-phrase-spread) --effort-weight 1e-2" ;;
     *) echo "unknown variant $1" >&2; exit 2 ;;
   esac
 }
@@ -62,6 +66,6 @@ for v in "${VARIANTS[@]}"; do
   python benchmarks/fitts.py --condition mid-air --policy "$OUT/$v/policy" --layout "$(layout_of "$v")" > "$OUT/$v.fitts.txt"
 done
 for v in "${VARIANTS[@]}"; do
-  printf '%-22s %s | %s | %s\n' "$v" "$(tail -n 1 "$OUT/$v.fitts.txt")" \
+  printf '%-32s %s | %s | %s\n' "$v" "$(tail -n 1 "$OUT/$v.fitts.txt")" \
     "$(grep '^errors by W' "$OUT/$v.fitts.txt")" "$(grep '^peak speed' "$OUT/$v.fitts.txt")"
 done

@@ -561,3 +561,19 @@ def test_efference_copies_show_the_policy_its_last_commands_oldest_first():
     obs, _ = env.reset(seed=4)
     assert not obs[41:].any()
     assert obs_size(TaskConfig()) == 41  # none by default: every earlier policy's observation
+
+
+@pytest.mark.parametrize("stage", [1, 2])
+def test_the_effort_cost_pays_the_squared_commands_and_changes_nothing_else(stage):
+    quiet = MotorNoise(signal_sd=0.0, constant_sd=0.0)
+    action = np.array([[0.5, -1.0, 0.0, 0.2, 3.0, 0.0, -0.1]])  # 3.0 is clipped to 1.0
+    out = {}
+    for weight in (0.0, 1e-2):
+        b = make_batch(default_layout(), "mid-air", 1, TaskConfig(stage=stage, noise=quiet, effort_weight=weight))
+        b.begin_phrase(0)
+        _place(b, 0, [0.0, 0.0, 0.25])
+        out[weight] = b.step(action)
+    (r0, *_, i0, _), (r1, *_, i1, _) = out[0.0], out[1e-2]
+    assert "reward_effort" not in i0[0]
+    assert i1[0]["reward_effort"] == pytest.approx(-1e-2 * (0.25 + 1 + 0.04 + 1 + 0.01))
+    assert r1[0] == pytest.approx(r0[0] + i1[0]["reward_effort"])

@@ -65,6 +65,10 @@ class TaskConfig(BaseModel):
     reward_correct: float = 10.0  # stage 2
     reward_wrong: float = -1.0
     reward_step: float = Field(-0.1, description="stage 2: paid every control step (the pressure to be fast)")
+    effort_weight: float = Field(0.0, ge=0, description=(
+        "both stages: -effort_weight x the sum of the squared commands (the actions, clipped to [-1, 1]) "
+        "paid every control step, User-in-the-Box's neural effort cost (its default weight 1e-4); 0: none "
+        "(the paper's reward, every earlier policy)"))
     ready_height_m: float = Field(0.05, description="the arm starts with the fingertip this far above the keyboard centre")
     reset_noise_deg: float = 5.0
     start_motor: Literal["rest", "hold"] = Field("rest", description=(
@@ -456,6 +460,10 @@ class TypingBatch:
                                               self.tolerance(i), hit, timed_out)
             reward[i] = out.reward
             infos[i].update(out.terms)
+            if self.task.effort_weight:
+                effort = -self.task.effort_weight * float(np.square(np.clip(actions[i], -1.0, 1.0)).sum())
+                reward[i] += effort
+                infos[i]["reward_effort"] = effort
             # a press before the phrase's last character: with episode_end release or phrase, not an episode's end
             within = hit is not None and self.task.stage == 2 and s.pos + 1 < len(s.sequence)
             if within and self.task.episode_end == "release":

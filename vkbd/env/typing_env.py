@@ -28,6 +28,8 @@ Stage 1: -`distance_weight` x distance (m) every step, +`reach_bonus` on enterin
 measured from the fingertip centre to where it is when the fingertip touches the target key's centre.
 Stage 2: `reward_step` every step; `reward_correct` for a hit whose key centre lies within the tolerance of
 the target's centre, `reward_wrong` for any other hit or for no hit within the episode.
+Both stages, with `effort_weight` > 0: -`effort_weight` x the sum of the squared commands every step
+(`reward_effort`).
 
 ## Termination
 Stage 1: the fingertip enters the sphere (terminated) or 3 s pass (truncated).

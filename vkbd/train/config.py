@@ -34,6 +34,7 @@ class TrainConfig(BaseModel):
     arm: ArmConfig = ArmConfig()
     noise: MotorNoise | None = None  # None: the actuator's own (MotorNoise.for_actuator)
     reward_step: float = -0.1
+    effort_weight: float = Field(0.0, ge=0)  # -weight x sum of squared commands per step (TaskConfig)
     # share of phrases that start anywhere in the joint ranges, motors anywhere in theirs (docs/training.md)
     reset_spread: float = Field(0.0, ge=0, le=1)
     # the stages whose phrases may start spread: stage 1's distance reward pays every step of the way
@@ -100,6 +101,7 @@ class TrainConfig(BaseModel):
 
     def task(self, stage: int) -> TaskConfig:
         return TaskConfig(stage=stage, noise=self.noise_model(), reward_step=self.reward_step,
+                          effort_weight=self.effort_weight,
                           obs_layout=self.obs_layout, keyboard_scales=self.keyboard_scales,
                           reset_spread=self.reset_spread if stage in self.reset_spread_stages else 0.0,
                           count_misses=self.lab, episode_end=self.episode_end, passage_chars=self.passage_chars,

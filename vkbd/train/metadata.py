@@ -43,14 +43,15 @@ def policy_metadata(*, config: dict, condition: str, layout_name: str, press: di
         "control_dt_s": task.control_dt_s,
         # the stage-2 task the policy types with (rewards, episode length), not the geometry it trained on
         # (start_motor only when held, sensory_delay_s and efference_steps only when not zero, target_size
-        # only when the zone: a record without them means rest, no delay, no efference copies and the drawn
-        # key, as every earlier policy trained)
+        # only when the zone, effort_weight only when not zero: a record without them means rest, no delay,
+        # no efference copies, the drawn key and no effort cost, as every earlier policy trained)
         "task": task.model_dump(mode="json", include={"episode_s", "reward_step", "reward_correct",
                                                       "reward_wrong", "ready_height_m", "reset_noise_deg"}
                                 | ({"start_motor"} if task.start_motor != "rest" else set())
                                 | ({"sensory_delay_s"} if any(task.sensory_delay_s) else set())
                                 | ({"efference_steps"} if task.efference_steps else set())
-                                | ({"target_size"} if task.target_size != "drawn" else set())),
+                                | ({"target_size"} if task.target_size != "drawn" else set())
+                                | ({"effort_weight"} if task.effort_weight else set())),
         "seed": seed,
         "stages": stages,
         "wall_s": round(wall_s, 1),
