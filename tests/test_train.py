@@ -215,6 +215,26 @@ def test_at_the_floor_the_typing_test_picks_the_snapshot_and_leaves_training_as_
     assert plain_dir.name in ("policy", "best-policy")
 
 
+def test_the_last_stage_stops_once_its_kept_snapshot_is_perfect(tmp_path, monkeypatch):
+    """A typing test of 100 % at the floor cannot be beaten (`Snapshot.beats` is strict), so the stage
+    ends there and ships that snapshot; without the stop the run trains its steps and ships the same."""
+    monkeypatch.setattr(Curriculum, "at_floor", property(lambda self: True))
+    longer = {"steps": {1: 1600, 2: 4000}}
+    runs = {}
+    for name, stop in (("stops", True), ("trains-on", False)):
+        scores = iter([0.5, 1.0] + [0.9] * 20)
+        run = Run(small_config(tmp_path, name, stages=[2], snapshot_eval_phrases=1, snapshot_eval_every_steps=400,
+                               stop_at_perfect_snapshot=stop).model_copy(update=longer), resume=False)
+        monkeypatch.setattr(run, "typing_test", lambda policy_dir, s=scores: next(s))
+        runs[name] = (run, run.execute())
+    (stops, shipped), (trains_on, shipped_late) = runs["stops"], runs["trains-on"]
+    assert stops.state.stage_done["2"].steps < 4000 <= trains_on.state.stage_done["2"].steps
+    assert "stopped: the kept snapshot scored 100 %" in (tmp_path / "stops" / "events.log").read_text()
+    assert shipped.name == shipped_late.name == "best-policy"
+    first, late = load_policy(shipped).metadata, load_policy(shipped_late).metadata
+    assert first["snapshot"]["typing_accuracy"] == 1.0 and first["sha256"] == late["sha256"]
+
+
 def test_the_help_states_the_defaults_of_trainconfig(monkeypatch):
     """A default changed in TrainConfig is the default `vkbd train --help` states."""
     import click

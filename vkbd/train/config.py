@@ -80,6 +80,8 @@ class TrainConfig(BaseModel):
     log_every_steps: int = Field(5_000, gt=0)
     torch_threads: int = Field(1, gt=0)
     stop_stage1_at_floor: bool = True  # stage 1 "until convergence": stop once at the key radius and > 90 %
+    # the last stage stops once its kept snapshot has a perfect score at the floor: nothing later can be kept
+    stop_at_perfect_snapshot: bool = True
     init_from: str | None = None  # --stage 2 only: the checkpoint of a run that trained stage 1
     critic_warmup_steps: int = Field(20_000, ge=0)  # stage 2: actor frozen this many env steps
     snapshot_window: int = Field(200, gt=0)  # episodes behind a best-policy snapshot's success rate

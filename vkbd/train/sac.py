@@ -160,6 +160,10 @@ class StageCallback(BaseCallback):
             self.last_log = step
             run.log_row()
             run.maybe_snapshot()
+            if run.cfg.stop_at_perfect_snapshot and run.perfect_snapshot():
+                run.log_event("stopped: the kept snapshot scored 100 % at the floor, nothing later can rank above it")
+                run.stopped_perfect = True
+                return False
         run.progress.update(step, run.rate(), cur)
         if time.monotonic() - self.last_ckpt >= run.cfg.checkpoint_every_s:
             self.last_ckpt = time.monotonic()
@@ -200,6 +204,7 @@ class Run:
         self.warmup: CriticWarmup | None = None
         self.batch: TypingBatch | None = None
         self.converged = False
+        self.stopped_perfect = False  # the last stage ended at a snapshot nothing later could beat
         self._test_phrases: list[str] | None = None
 
     def execute(self) -> Path:
@@ -214,6 +219,8 @@ class Run:
         best_dir = self.out / "best-policy"
         if not (best_dir.is_dir() and best is not None):
             return final
+        if self.stopped_perfect:  # the final policy cannot rank above the snapshot: ship the snapshot
+            return best_dir
         final_accuracy = None
         if best.typing_accuracy is not None:
             final_accuracy = self.typing_test(final)
@@ -331,6 +338,16 @@ class Run:
         shutil.rmtree(trial, ignore_errors=True)
         self.log_event(f"typing test: accuracy {candidate.typing_accuracy:.1%} (window success "
                        f"{candidate.success_rate:.1%}){'; best policy so far' if kept else ''}")
+
+    def perfect_snapshot(self) -> bool:
+        """The last stage's kept snapshot lies at the curriculum's floor with a perfect score (its typing
+        test, else the window's success): by `Snapshot.beats` no later policy can rank above it."""
+        best, cur = self.state.best, self.batch.curriculum
+        if self.stage != self.cfg.stages[-1] or best is None or not cur.at_floor \
+                or round(best.tolerance_m, 6) != round(cur.tolerance, 6):
+            return False
+        score = best.typing_accuracy if best.typing_accuracy is not None else best.success_rate
+        return round(score, 4) >= 1.0
 
     def typing_test(self, policy_dir: Path) -> float:
         from vkbd.train.evaluation import evaluation_phrases, typing_accuracy
