@@ -6,7 +6,7 @@
 # STEPS per stage, N or N1,N2 as `vkbd train --steps` takes it (default 250000; about 10 minutes a variant). TRAIN_FLAGS adds options to every
 # variant's training, e.g. TRAIN_FLAGS="--algorithm crossq --learning-rate 1e-3". Variants (default: all):
 #   vr-20ms   fingertip presses on the drawn target, noise drawn once per 20 ms control step
-#   vr-2ms    the same, noise drawn every 2 ms physics step (what the shipped policies trained with)
+#   vr-2ms    the same, noise drawn every 2 ms physics step (as the shipped surface policy trains)
 #   vr-40ms   the same, noise held 40 ms (sim-mpc's control step)
 #   paper-2ms the paper's press rule (any arm body), noise every 2 ms: the shipped model
 #   vr-20ms-delay  vr-20ms sensing the joints 60 ms and the fingertip 100 ms late, with the last 5 commands
@@ -14,7 +14,8 @@
 #   vr-20ms-noise0  vr-20ms without motor noise
 #   vr-20ms-phrase  vr-20ms with a whole sequence of taps as one episode (`--episode-end phrase`, as the typing policy)
 #   vr-20ms-phrase-spread  the same with half the stage-1 starts spread over the joint ranges (as the typing policy)
-#   vr-20ms-phrase-spread-effort  the same with User-in-the-Box's neural effort cost (1e-4 x the sum of squared commands)
+#   vr-2ms-phrase-spread, vr-40ms-phrase-spread  the same with the noise drawn every 2 ms, or held 40 ms
+#   vr-20ms-phrase-spread-effort  vr-20ms-phrase-spread with User-in-the-Box's neural effort cost (1e-4 x the sum of squared commands)
 #   vr-20ms-phrase-spread-effort100x  the same with a 100 times heavier effort cost (1e-2): where effort weighs as time does
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -44,6 +45,8 @@ flags() {
     vr-20ms-noise0) echo "$common --noise-interval 0.02 --noise-signal 0 --noise-constant 0" ;;
     vr-20ms-phrase) echo "$common --noise-interval 0.02 --episode-end phrase" ;;
     vr-20ms-phrase-spread) echo "$common --noise-interval 0.02 --episode-end phrase --reset-spread 0.5 --reset-spread-stages 1" ;;
+    vr-2ms-phrase-spread) echo "$common --noise-interval 0.002 --episode-end phrase --reset-spread 0.5 --reset-spread-stages 1" ;;
+    vr-40ms-phrase-spread) echo "$common --noise-interval 0.04 --episode-end phrase --reset-spread 0.5 --reset-spread-stages 1" ;;
     vr-20ms-phrase-spread-effort) echo "$(flags vr-20ms-phrase-spread) --effort-weight 1e-4" ;;
     vr-20ms-phrase-spread-effort100x) echo "$(flags vr-20ms-phrase-spread) --effort-weight 1e-2" ;;
     *) echo "unknown variant $1" >&2; exit 2 ;;
