@@ -219,7 +219,7 @@ def test_the_last_stage_stops_once_its_kept_snapshot_is_perfect(tmp_path, monkey
     """A typing test of 100 % at the floor cannot be beaten (`Snapshot.beats` is strict), so the stage
     ends there and ships that snapshot; without the stop the run trains its steps and ships the same."""
     monkeypatch.setattr(Curriculum, "at_floor", property(lambda self: True))
-    longer = {"steps": {1: 1600, 2: 4000}}
+    longer = {"steps": {1: 1600, 2: 2400}}
     runs = {}
     for name, stop in (("stops", True), ("trains-on", False)):
         scores = iter([0.5, 1.0] + [0.9] * 20)
@@ -228,7 +228,7 @@ def test_the_last_stage_stops_once_its_kept_snapshot_is_perfect(tmp_path, monkey
         monkeypatch.setattr(run, "typing_test", lambda policy_dir, s=scores: next(s))
         runs[name] = (run, run.execute())
     (stops, shipped), (trains_on, shipped_late) = runs["stops"], runs["trains-on"]
-    assert stops.state.stage_done["2"].steps < 4000 <= trains_on.state.stage_done["2"].steps
+    assert stops.state.stage_done["2"].steps < 2400 <= trains_on.state.stage_done["2"].steps
     assert "stopped: the kept snapshot scored 100 %" in (tmp_path / "stops" / "events.log").read_text()
     assert shipped.name == shipped_late.name == "best-policy"
     first, late = load_policy(shipped).metadata, load_policy(shipped_late).metadata
