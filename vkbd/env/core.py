@@ -434,6 +434,8 @@ class TypingBatch:
         rows = [i for i in range(n) if (active is None or active[i]) and not self.state[i].finished]
         if rows:
             self.actuate_rows(rows, actions[rows])
+        if self.task.effort_weight:  # the effort term of every arm at once (reward_effort)
+            effort = -self.task.effort_weight * np.square(np.clip(actions, -1.0, 1.0)).sum(axis=1)
         for i in rows:
             s = self.state[i]
             hit, unstable = self._physics(i, dt)
@@ -461,9 +463,8 @@ class TypingBatch:
             reward[i] = out.reward
             infos[i].update(out.terms)
             if self.task.effort_weight:
-                effort = -self.task.effort_weight * float(np.square(np.clip(actions[i], -1.0, 1.0)).sum())
-                reward[i] += effort
-                infos[i]["reward_effort"] = effort
+                reward[i] += effort[i]
+                infos[i]["reward_effort"] = float(effort[i])
             # a press before the phrase's last character: with episode_end release or phrase, not an episode's end
             within = hit is not None and self.task.stage == 2 and s.pos + 1 < len(s.sequence)
             if within and self.task.episode_end == "release":
