@@ -72,3 +72,57 @@ def test_a_checkpoint_of_an_unfused_optimiser_resumes_fused():
     assert fused.param_groups[0]["fused"] is True
     torch.testing.assert_close(fused.state[params[0]]["exp_avg"], plain.state[params[0]]["exp_avg"])
     fused.step()  # and it steps with the loaded moments
+
+
+def _crossq(tmp_path, quick: bool):
+    import numpy as np
+    from stable_baselines3.common.logger import configure
+
+    from vkbd.layout import load_layout
+    from vkbd.paths import default_layout_path
+    from vkbd.train.config import TrainConfig
+    from vkbd.train.sac import make_learner, stage_batch
+    from vkbd.train.vec_env import TypingVecEnv
+
+    cfg = TrainConfig(out=str(tmp_path / "run"), n_envs=2, buffer_size=1000, algorithm="crossq", hidden=(32, 32),
+                      batch_size=64)
+    model = make_learner(cfg, TypingVecEnv(stage_batch(cfg, load_layout(default_layout_path()), 1, None)), 0)
+    if not quick:  # back to SB3's own mode switches (the class methods)
+        for owner in (model.policy, model.actor, model.critic):
+            for name in ("set_training_mode", "set_bn_training_mode"):
+                owner.__dict__.pop(name, None)
+    model.set_logger(configure(None, [""]))
+    rng, rb = np.random.default_rng(0), model.replay_buffer
+    for _ in range(200):
+        obs = rng.standard_normal((2, rb.obs_shape[0])).astype(np.float32)
+        rb.add(obs, obs, rng.uniform(-1, 1, (2, rb.action_dim)).astype(np.float32),
+               rng.standard_normal(2).astype(np.float32), np.zeros(2), [{}] * 2)
+    return model
+
+
+def test_the_quick_mode_switches_set_what_module_train_sets(tmp_path):
+    model = _crossq(tmp_path, quick=True)
+    policy = model.policy
+    for mode in (True, False, True):
+        policy.set_training_mode(mode)
+        assert all(m.training is mode for m in policy.modules())
+        model.critic.set_bn_training_mode(not mode)
+        for m in model.critic.modules():
+            assert m.training is ((not mode) if isinstance(m, BatchRenorm1d) else mode)
+        model.actor.set_training_mode(not mode)
+        assert all(m.training is (not mode) for m in model.actor.modules())
+
+
+def test_updates_with_the_quick_mode_switches_are_bit_for_bit_sb3s(tmp_path):
+    import numpy as np
+
+    trained = []
+    for quick in (True, False):
+        model = _crossq(tmp_path / str(quick), quick)
+        np.random.seed(1), torch.manual_seed(1)
+        model.train(gradient_steps=7, batch_size=64)  # crosses the actor's delayed update twice
+        trained.append(model.policy.state_dict())
+    quick, plain = trained
+    assert quick.keys() == plain.keys()
+    for name in quick:
+        assert torch.equal(quick[name], plain[name]), name

@@ -128,11 +128,12 @@ def make_learner(cfg: TrainConfig, env: TypingVecEnv, seed: int) -> SAC:
     if cfg.algorithm == "crossq":
         from sb3_contrib import CrossQ
 
-        from vkbd.train.fast_crossq import fused_adam_kwargs, use_fast_batch_renorm
+        from vkbd.train.fast_crossq import fused_adam_kwargs, use_fast_batch_renorm, use_quick_modes
 
         common["policy_kwargs"]["optimizer_kwargs"] = fused_adam_kwargs()
         model = CrossQ("MlpPolicy", env, **common)
         use_fast_batch_renorm(model.policy)
+        use_quick_modes(model.policy)
         return model
     return SAC("MlpPolicy", env, tau=cfg.tau, **common)
 
