@@ -44,11 +44,11 @@ test-all: $(BROWSER_STAMP)
 	$(PY) -m pytest -q -n auto --runslow
 
 # Both shipped policies from nothing, both conditions at once (one core each); see docs/training.md.
-# Both with CrossQ on the default keyboard, shown the zone a press must land in; mid-air also with the
-# sources' noise interval, spread starts and phrase-long episodes, the surface otherwise with the defaults
-# (docs/decisions.md, "How the shipped policies are trained").
+# Both with CrossQ and 128x128 networks on the default keyboard, shown the zone a press must land in;
+# mid-air also with the sources' noise interval, spread starts and phrase-long episodes, the surface
+# otherwise with the defaults (docs/decisions.md, "How the shipped policies are trained").
 MIDAIR_TRAINING := --noise-interval 0.02 --hidden 128,128 --reset-spread 0.5 --reset-spread-stages 1 --episode-end phrase --snapshot-eval 20 --steps 400000,700000 --algorithm crossq --learning-rate 1e-3 --layout layouts/dudley2019-hex-fingertip.json --target-size zone
-SURFACE_TRAINING := --algorithm crossq --learning-rate 1e-3 --layout layouts/dudley2019-hex-fingertip.json --target-size zone --snapshot-eval 20 --steps 400000,600000
+SURFACE_TRAINING := --hidden 128,128 --algorithm crossq --learning-rate 1e-3 --layout layouts/dudley2019-hex-fingertip.json --target-size zone --snapshot-eval 20 --steps 400000,600000
 policies: $(STAMP)
 	$(VENV)/bin/vkbd train --condition mid-air $(MIDAIR_TRAINING) --out runs/ship/mid-air --export policies/mid-air & m=$$!; \
 	$(VENV)/bin/vkbd train --condition surface $(SURFACE_TRAINING) --out runs/ship/surface --export policies/surface & s=$$!; \
