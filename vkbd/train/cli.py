@@ -32,7 +32,8 @@ STAGES = {"1": [1], "2": [2], "all": [1, 2]}
 FLAGS = {"stages": "--stage", "arm": "--motor", "noise.signal_sd": "--noise-signal",
          "noise.constant_sd": "--noise-constant", "noise.interval_s": "--noise-interval",
          "ent_coef_init": "--ent-coef", "critic_warmup_steps": "--critic-warmup", "torch_threads": "--threads",
-         "checkpoint_every_s": "--checkpoint-every", "snapshot_eval_phrases": "--snapshot-eval"}
+         "checkpoint_every_s": "--checkpoint-every", "snapshot_eval_phrases": "--snapshot-eval",
+         "stop_at_perfect_snapshot": "--train-past-perfect"}
 _BOUND_ERRORS = ("greater_than", "greater_than_equal", "less_than", "less_than_equal")
 
 
@@ -218,6 +219,7 @@ def train_command(
     effort_weight: Optional[float] = typer.Option(None, "--effort-weight", help="both stages: an effort cost of this weight x the sum of the squared commands every control step (User-in-the-Box's neural effort; its default weight 1e-4); default {effort_weight}: none"),
     ent_coef: Optional[float] = typer.Option(None, "--ent-coef", help="initial entropy coefficient, auto-tuned from there (default {ent_coef_init})"),
     snapshot_eval: Optional[int] = typer.Option(None, "--snapshot-eval", help="at the last stage's floor, score candidate snapshots by typing this many built-in phrases (0-30) instead of by the training window's success (default {snapshot_eval_phrases}: the window)"),
+    train_past_perfect: bool = typer.Option(False, "--train-past-perfect", help="the last stage runs all its steps even once a kept snapshot scores 100 % at the floor (default: it stops there, since no later snapshot can rank above it)"),
     critic_warmup: Optional[int] = typer.Option(None, "--critic-warmup", help="stage-2 env steps with the actor frozen while the critics learn (default {critic_warmup_steps})"),
     export: Optional[Path] = typer.Option(None, "--export", help="also copy the shipped policy here (with --condition all: EXPORT/<condition>)"),
     force: bool = typer.Option(False, "--force", help="let --export replace a policy already there"),
@@ -238,7 +240,7 @@ def train_command(
         "learning_rate": learning_rate, "gamma": gamma, "ent_coef_init": ent_coef,
         "critic_warmup_steps": critic_warmup, "torch_threads": threads, "checkpoint_every_s": checkpoint_every,
         "reset_spread": reset_spread, "reset_spread_stages": _stage_list(reset_spread_stages, "--reset-spread-stages"), "episode_end": episode_end, "start_motor": start_motor, "start_motor_stages": _stage_list(start_motor_stages, "--start-motor-stages"), "passage_chars": _passage_chars(passage_chars), "sensory_delay_s": _delays(sensory_delay), "efference_steps": efference_copies, "target_size": target_size, "hidden": _widths(hidden), "critic_hidden": _widths(critic_hidden, "--critic-hidden"), "algorithm": algorithm, "batch_size": batch_size, "lab": lab or None,
-        "snapshot_eval_phrases": snapshot_eval,
+        "snapshot_eval_phrases": snapshot_eval, "stop_at_perfect_snapshot": False if train_past_perfect else None,
     }
     given = {k: v for k, v in options.items() if v is not None}
     config_from_options(given)  # every value through TrainConfig's checks before anything is read or written
