@@ -454,7 +454,6 @@ def test_option_errors_are_one_line_and_exit_2(tmp_path, args, fragment):
     assert not (tmp_path / "x").exists()  # a failed run leaves no directory (not even its .lock)
 
 
-
 def test_train_past_perfect_keeps_the_last_stage_running(tmp_path, monkeypatch):
     seen = []
     monkeypatch.setattr("vkbd.train.cli._run", lambda c, resume: seen.append(c) or (RunState.fresh(c), tmp_path))
@@ -462,6 +461,7 @@ def test_train_past_perfect_keeps_the_last_stage_running(tmp_path, monkeypatch):
         code, out = cli("train", "--out", tmp_path / name, "--steps", "100", *extra)
         assert code == 0, out
     assert [c.stop_at_perfect_snapshot for c in seen] == [True, False]
+
 
 def test_export_never_replaces_a_policy_unless_forced(tmp_path, monkeypatch):
     held = tmp_path / "policies" / "mid-air"

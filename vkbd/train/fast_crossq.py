@@ -114,17 +114,13 @@ def use_quick_modes(policy: torch.nn.Module) -> None:
     """Give a CrossQ policy's mode switches (`set_training_mode` of the policy, its actor and critic, and
     their `set_bn_training_mode`) the same effect from lists made once. Call after the networks are built."""
 
-    def quick(owner: torch.nn.Module, name: str, modules: list[torch.nn.Module], also=()) -> None:
-        def switch(mode: bool) -> None:
-            _set_flags(modules, mode)
-            for f in also:
-                f(mode)
-        owner.__dict__[name] = switch
+    def quick(owner: torch.nn.Module, name: str, modules: list[torch.nn.Module]) -> None:
+        owner.__dict__[name] = lambda mode: _set_flags(modules, mode)
 
     for part in (policy.actor, policy.critic):
         quick(part, "set_bn_training_mode", [m for m in part.modules() if isinstance(m, BatchRenorm1d)])
         quick(part, "set_training_mode", list(part.modules()))
-    quick(policy, "set_training_mode", [policy], also=(policy.actor.set_training_mode, policy.critic.set_training_mode))
+    quick(policy, "set_training_mode", list(policy.modules()))  # the policy, its actor's and critic's modules
 
 
 def fused_adam_kwargs() -> dict:
