@@ -116,9 +116,13 @@ def measure(condition: str, phrases: list[str], hands: int, seed: int, policies:
     records: list = []
     after_press: list = []
     stall_peaks: list = []
+    originals = TypingBatch.step, TypingBatch._end_episode
     instrument(records)
     instrument_heights(after_press, stall_peaks)
-    run_batches(layout, policy, jobs, seeds)
+    try:
+        run_batches(layout, policy, jobs, seeds)
+    finally:  # a second condition of the same run must not step through this one's wrappers as well
+        TypingBatch.step, TypingBatch._end_episode = originals
     n_chars = sum(len(j) for js in jobs.values() for j in js)
     n_jobs = sum(len(js) for js in jobs.values())
     stalled_jobs = {(r["batch"], r["serial"]) for r in records}
