@@ -4,7 +4,14 @@ Bimanual, default layout, the shipped policy. The batched path steps up to 64 ar
 with one policy forward per control step, in one process per core; the baseline simulates each phrase
 alone (batch of one per hand, one process), as a straightforward implementation would. Then, on both
 cores at once, the batched simulator's mj_step calls per second (policy, motors, noise and contact
-checks included) against bare `mujoco.mj_step` on the same compiled model with random controls.
+checks included) against two baselines of bare MuJoCo on the same compiled model:
+
+- random controls: `mujoco.mj_step` in a loop, each control held for 1,000 steps (the arm comes to rest
+  against its joint limits, so its steps are not a typing arm's: they cost less);
+- replayed: the simulator's own physics, every arm's trajectory (its start state, warm-start included,
+  and the control of every physics step) replayed in MuJoCo's C loop (`mujoco.rollout`), so the same
+  steps with the same constraints and contacts, without any Python between them. The replay checks
+  that it ends each trajectory in the simulator's state, bit for bit.
 
     python benchmarks/simulate_throughput.py [--phrases FILE] [--limit N] [--condition mid-air] [--policy DIR]
 """
@@ -69,14 +76,94 @@ def raw_physics(args) -> tuple[int, float]:
     return n, time.perf_counter() - t
 
 
-def physics_rates(lay, policy, condition: str, phrases: list[str], cores: int = 2) -> tuple[float, float]:
-    """Physics steps per second summed over `cores` processes: (batched simulator, raw mj_step)."""
+class _Recorder:
+    """Stands in for the `mujoco` module in `vkbd.env.core`: every arm's trajectories, each from its start
+    state (after the reset's calls that set it) through the controls of its physics steps."""
+
+    def __init__(self):
+        import mujoco
+
+        self.mujoco = mujoco
+        self.spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self.segments: list[dict] = []
+        self._open: dict[int, dict] = {}  # id(MjData) -> the trajectory it is on
+
+    def __getattr__(self, name):
+        attr = getattr(self.mujoco, name)
+        if name.startswith("mj_") and name != "mj_step":  # resets, forward, inverse: a new start state
+            def call(model, d, *a, _f=attr, **kw):
+                seg = self._open.pop(id(d), None)
+                if seg is not None:
+                    seg["final"] = self._state(model, d)
+                return _f(model, d, *a, **kw)
+            return call
+        return attr
+
+    def _state(self, model, d) -> np.ndarray:
+        s = np.empty(self.mujoco.mj_stateSize(model, self.spec))
+        self.mujoco.mj_getState(model, d, s, self.spec)
+        return s
+
+    def mj_step(self, model, d) -> None:
+        seg = self._open.get(id(d))
+        if seg is None:
+            seg = {"model": model, "state0": self._state(model, d), "warmstart0": d.qacc_warmstart.copy(),
+                   "ctrl": []}
+            self._open[id(d)] = seg
+            self.segments.append(seg)
+        seg["ctrl"].append(d.ctrl.copy())
+        self.mujoco.mj_step(model, d)
+        seg["end"] = d  # its last state: read at the next reset of d, or at the end of the run
+
+    def close(self) -> None:
+        """Record each trajectory's last state (the open ones are still in their MjData)."""
+        for seg in self._open.values():
+            seg["final"] = self._state(seg["model"], seg["end"])
+
+
+def replayed_physics(args) -> tuple[int, float, int]:
+    """(physics steps, seconds, trajectories that did not end in the simulator's state) of replaying
+    every arm trajectory of simulating `phrases` in MuJoCo's C rollout, one trajectory per call."""
+    import mujoco
+    from mujoco import _rollout
+
+    from vkbd.env import core
+    from vkbd.simulate import engine
+
+    layout, policy, condition, phrases = args
+    rec = _Recorder()
+    core.mujoco = rec
+    try:
+        engine.simulate_chunk((layout, policy, SimConfig(condition=condition, workers=1),
+                               [(i, 0, p) for i, p in enumerate(phrases)]))
+    finally:
+        core.mujoco = mujoco
+    rec.close()
+    segments = [s for s in rec.segments if s["ctrl"]]
+    inputs = [([s["model"]], s["state0"][None], np.array(s["ctrl"])[None], s["warmstart0"][None]) for s in segments]
+    data = [mujoco.MjData(segments[0]["model"])]
+    outputs = [np.empty((1, len(s["ctrl"]), len(s["state0"]))) for s in segments]
+    runner = _rollout.Rollout(nthread=0)  # on this thread, no checks: MuJoCo's C loop and nothing else
+    ctrl_spec = int(mujoco.mjtState.mjSTATE_CTRL)
+    t = time.perf_counter()
+    for (model, state0, ctrl, ws), out in zip(inputs, outputs):
+        runner.rollout(model, data, ctrl.shape[1], ctrl_spec, state0, ws, ctrl, out, None)
+    seconds = time.perf_counter() - t
+    differ = sum(1 for s, out in zip(segments, outputs) if not np.array_equal(out[0, -1], s["final"]))
+    return sum(len(s["ctrl"]) for s in segments), seconds, differ
+
+
+def physics_rates(lay, policy, condition: str, phrases: list[str], cores: int = 2) -> tuple[float, float, float, int]:
+    """Physics steps per second summed over `cores` processes: (batched simulator, raw mj_step with
+    random controls, the simulator's trajectories replayed; replayed trajectories that differed)."""
     shards = [phrases[i::cores] for i in range(cores)]
     with ProcessPoolExecutor(cores, mp_context=mp.get_context("spawn")) as pool:
         sim = list(pool.map(batched_physics, [(lay, str(policy), condition, sh) for sh in shards]))
         seconds = max(t for _, t in sim)
         raw = list(pool.map(raw_physics, [(lay, str(policy), condition, seconds)] * cores))
-    return sum(n / t for n, t in sim), sum(n / t for n, t in raw)
+        replay = list(pool.map(replayed_physics, [(lay, str(policy), condition, sh) for sh in shards]))
+    return (sum(n / t for n, t in sim), sum(n / t for n, t in raw), sum(n / t for n, t, _ in replay),
+            sum(d for _, _, d in replay))
 
 
 def main() -> None:
@@ -107,9 +194,11 @@ def main() -> None:
     print(f"batched (64 arms per hand per process, one process per core): {batched:8.0f} phrases/min")
     print(f"plain loop (one phrase at a time, one process):               {plain:8.0f} phrases/min")
     print(f"ratio: {batched / plain:.1f}x")
-    sim_rate, raw_rate = physics_rates(lay, policy, args.condition, phrases)
-    print(f"physics, 2 cores: batched simulator {sim_rate:10,.0f} steps/s; raw mj_step {raw_rate:10,.0f} steps/s; "
-          f"ratio {sim_rate / raw_rate:.0%}")
+    sim_rate, raw_rate, replay_rate, differ = physics_rates(lay, policy, args.condition, phrases)
+    print(f"physics, 2 cores: batched simulator {sim_rate:10,.0f} steps/s")
+    print(f"  raw mj_step, random controls:          {raw_rate:10,.0f} steps/s; ratio {sim_rate / raw_rate:.0%}")
+    print(f"  its own trajectories replayed in C:    {replay_rate:10,.0f} steps/s; ratio {sim_rate / replay_rate:.0%}"
+          f" ({differ} trajectories ended elsewhere)")
 
 
 if __name__ == "__main__":

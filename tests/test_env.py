@@ -577,3 +577,47 @@ def test_the_effort_cost_pays_the_squared_commands_and_changes_nothing_else(stag
     assert "reward_effort" not in i0[0]
     assert i1[0]["reward_effort"] == pytest.approx(-1e-2 * (0.25 + 1 + 0.04 + 1 + 0.01))
     assert r1[0] == pytest.approx(r0[0] + i1[0]["reward_effort"])
+
+
+def test_held_noise_whole_draws_are_the_general_plan():
+    """A period of whole draws (the hold divides the period, none left over) takes the short path; it
+    draws what the general plan draws and gives every step the same pair, period after period."""
+    from vkbd.env.noise import HeldNoise
+
+    for hold in (1, 2, 5, 10):
+        quick, general = HeldNoise(1, 7, hold), HeldNoise(1, 7, hold)
+        r1, r2 = np.random.default_rng(4), np.random.default_rng(4)
+        for _ in range(5):
+            got = quick.period(0, r1, 10)
+            which, n_new, left = general._plan(int(general.left[0]), 10)
+            draws = np.concatenate([general.z[0][:, None], r2.standard_normal((2, n_new, 7))], axis=1)
+            general.z[0], general.left[0] = draws[:, n_new], left
+            assert np.array_equal(got, draws[:, which]) and np.array_equal(quick.z, general.z)
+            assert quick.left[0] == general.left[0] == 0
+
+
+def test_job_generators_are_numpy_default_rng():
+    from vkbd.env.core import _generator
+
+    for seed in [(13, 5, 0, 1), (13, 5, 0, 1, 7), (0,)]:
+        a, b = np.random.default_rng(seed), _generator(seed)
+        assert np.array_equal(a.standard_normal(50), b.standard_normal(50)) and a.integers(10**9) == b.integers(10**9)
+
+
+def test_observations_read_the_live_physics_after_a_keyboard_change():
+    """The batch keeps views into each arm's MjData; an arm that moves to another keyboard geometry gets a
+    new MjData, and its observation must follow it."""
+    task = TaskConfig(stage=2, keyboard_scales=((1.0, 1.0), (0.8, 0.8), (1.2, 1.0)))
+    b = make_batch(default_layout(), "mid-air", 4, task, seed=1)
+    for _ in range(6):
+        for i in range(b.n):
+            b.begin_phrase(i)
+        b.step(np.zeros((b.n, 7)))
+        obs = b.observe_all()
+        for i in range(b.n):
+            d = b.datas[i]
+            assert np.array_equal(obs[i, :7], d.qpos[b.index.joint_qpos].astype(np.float32))
+            assert np.array_equal(obs[i, 15:18], d.site_xpos[b.index.fingertip_site].astype(np.float32))
+            kb = b.keyboard_of(i)
+            assert np.array_equal(obs[i, 18:21], kb.key_pos[b.target(i)].astype(np.float32))
+            assert obs[i, 14] == np.float32(b.tolerance(i))

@@ -348,3 +348,15 @@ def test_each_character_of_a_seeded_job_draws_from_its_own_seed(monkeypatch):
     first = second_character_draws(1)
     assert np.array_equal(first, second_character_draws(6))
     assert np.array_equal(first, np.random.default_rng((7, 3, 0, 0, 1)).standard_normal(4))
+
+
+def test_one_point_nearest_key_is_the_batched_one():
+    from conftest import ROOT
+    from vkbd.layout.io import load_layout
+
+    lay = load_layout(ROOT / "layouts" / "dudley2019-hex-fingertip.json")
+    pts = np.random.default_rng(0).uniform(-0.15, 0.15, (2000, 2))
+    keys, dists = lay.nearest_key(pts)
+    for p, k, dist in zip(pts, keys, dists):
+        k1, d1 = lay.nearest_key(p)
+        assert k1 == k and d1 == dist

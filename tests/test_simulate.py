@@ -356,12 +356,12 @@ def _start_two_worker_simulation(tmp_path):
     phrases = tmp_path / "p.txt"
     phrases.write_text("the cat sat on a warm mat\nplease call me after lunch\n")
     proc = subprocess.Popen([sys.executable, "-m", "vkbd", "simulate", ROOT / "layouts/dudley2019-hex.json", phrases,
-                             "-o", tmp_path / "t.csv", "--workers", "2", "--repeats", "40"], cwd=ROOT, text=True,
+                             "-o", tmp_path / "t.csv", "--workers", "2", "--repeats", "160"], cwd=ROOT, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
                             preexec_fn=_sigint_by_default)
     t0 = time.monotonic()
     # two workers (and the resource tracker) exist, and the workers have imported torch and are typing:
-    # 6 CPU seconds each, since on a slow machine the imports alone take 3 (each worker types ~15 s)
+    # 6 CPU seconds each, since on a slow machine the imports alone take 3 (each worker types for about a minute)
     while time.monotonic() - t0 < 300:
         kids = _descendants(proc.pid)
         busy = sorted((_cpu_s(k) for k in kids), reverse=True)
@@ -402,7 +402,7 @@ def test_ctrl_c_stops_simulate_within_two_seconds_and_says_what_was_kept(tmp_pat
     # 1.3 s measured on the 2-core machine at load 8; the bound leaves room for a busier one
     assert time.monotonic() - t0 < 5.0 and proc.returncode == 130, err
     assert "Traceback" not in err and "interrupted after" in err and "nothing was written" in err, err
-    assert re.search(r"interrupted after [1-9]\d* of 2040 characters", err), err  # progress ran inside the chunk
+    assert re.search(r"interrupted after [1-9]\d* of 8160 characters", err), err  # progress ran inside the chunk
     assert (tmp_path / "t.csv").read_text() == "earlier traces" and not (tmp_path / "t-phrases.csv").exists()
     # the workers are killed before the parent exits; the resource tracker leaves once its pipe closes
     t1 = time.monotonic()

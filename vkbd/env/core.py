@@ -11,6 +11,7 @@ from seed, phrase and repeat), so what happens to a phrase does not depend on it
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Literal
@@ -36,6 +37,12 @@ OBS_SIZE = OBS_SIZES["v2"]
 
 QVEL_SCALE = 0.1  # joint velocities (rad/s) are multiplied by this in the observation
 HALF_EXTENT_SCALE = 10.0  # target half-extents (m) are multiplied by this in the observation
+
+
+def _generator(seed: tuple[int, ...]) -> np.random.Generator:
+    """`np.random.default_rng(seed)` for a tuple of ints, the same stream at half the cost (one per
+    character typed)."""
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed)))
 
 
 def obs_size(task: "TaskConfig") -> int:
@@ -196,7 +203,13 @@ class TypingBatch:
         self.model = self.keyboards[0].model
         self.index = self.keyboards[0].index
         self.datas = [mujoco.MjData(self.model) for _ in range(n)]
+        self._views = [self._data_views(d) for d in self.datas]
         self.state = [_EnvState() for _ in range(n)]
+        # what the observations gather per slot, stacked over the keyboards (whose keys all come in one order)
+        self._key_pos = np.stack([kb.key_pos for kb in self.keyboards])
+        self._shown_half = np.stack([kb.half_extents for kb in self.keyboards])
+        self._tolerance_scale = np.array([kb.size_scale if task.stage == 1 else kb.pitch_scale for kb in self.keyboards])
+        self.terminal_observations = True  # into each ended episode's info (a learner needs them, simulation not)
         self.seed(seed)
         self.substeps = max(1, int(round(task.control_dt_s / self.model.opt.timestep)))
         self.max_steps = int(round(task.episode_s / task.control_dt_s))
@@ -230,6 +243,11 @@ class TypingBatch:
         return Keyboard(layout, model, index, keypad, key_pos, reach_pos, centers, shown, size_scale, pitch_scale)
 
     # ---- physics accessors ----------------------------------------------------------------
+    def _data_views(self, d: mujoco.MjData) -> tuple[np.ndarray, ...]:
+        """Views into d that the hot path reads and writes: qpos, qvel, the fingertip, controls, sensors
+        (made once: each attribute access of an MjData makes a new array)."""
+        return d.qpos, d.qvel, d.site_xpos[self.index.fingertip_site], d.ctrl, d.sensordata, d.qacc
+
     def fingertip(self, i: int) -> np.ndarray:
         return self.datas[i].site_xpos[self.index.fingertip_site]
 
@@ -325,7 +343,10 @@ class TypingBatch:
         state that planning it alone would.
         """
         K = self.substeps
-        z = np.stack([self.noise.period(i, self.rngs[i], K) for i in rows], axis=1)  # (2, rows, K, joints)
+        z = np.empty((len(rows), 2, K, C.N_JOINTS))
+        for zi, i in zip(z, rows):
+            self.noise.period_into(zi, i, self.rngs[i], K)
+        z = z.transpose(1, 0, 2, 3)  # (2, rows, K, joints)
         U = self.task.noise.apply(actions[:, None, :], z)
         self.period_excitation[rows] = U
         if not self.second_order:
@@ -369,7 +390,7 @@ class TypingBatch:
             return False
         s.seed = None if job.seed is None else tuple(np.atleast_1d(job.seed).tolist())
         if s.seed is not None:
-            self.rngs[i] = np.random.default_rng(s.seed)
+            self.rngs[i] = _generator(s.seed)
         s.sequence, s.pos, s.steps, s.finished = np.asarray(job.keys), 0, 0, False
         s.releasing = False
         s.serial, self.phrases_begun = self.phrases_begun, self.phrases_begun + 1
@@ -378,6 +399,7 @@ class TypingBatch:
             if k != s.keyboard:
                 s.keyboard = k
                 self.datas[i] = mujoco.MjData(self.keyboards[k].model)
+                self._views[i] = self._data_views(self.datas[i])
         self.reset_arm(i)
         return True
 
@@ -386,30 +408,29 @@ class TypingBatch:
 
     def observe_all(self, rows=None) -> np.ndarray:
         """Observations of the slots `rows` (default all), (len(rows), obs_size(task))."""
-        rows = range(self.n) if rows is None else rows
+        rows = np.arange(self.n) if rows is None else np.asarray(rows, dtype=int)
         if self._sensed is None:
-            qa, da, site = self.index.joint_qpos, self.index.joint_dof, self.index.fingertip_site
-            q = np.stack([self.datas[i].qpos[qa] for i in rows])
-            qd = np.stack([self.datas[i].qvel[da] for i in rows])
-            tip = np.stack([self.datas[i].site_xpos[site] for i in rows])
+            views = [self._views[i] for i in rows]
+            q = np.array([v[0] for v in views])[:, self.index.joint_qpos]
+            qd = np.array([v[1] for v in views])[:, self.index.joint_dof]
+            tip = np.array([v[2] for v in views])
         else:
             kp, kv = self.delay_steps
             felt = [self._sensed[i][-1 - min(kp, len(self._sensed[i]) - 1)] for i in rows]
             seen = [self._sensed[i][-1 - min(kv, len(self._sensed[i]) - 1)] for i in rows]
             q, qd = np.stack([f[0] for f in felt]), np.stack([f[1] for f in felt])
             tip = np.stack([s[2] for s in seen])
-        kbs = [self.keyboards[self.state[i].keyboard] for i in rows]
-        targets = [self.target(i) for i in rows]
-        tgt = np.stack([kb.key_pos[t] for kb, t in zip(kbs, targets)])
-        tol = np.array([[self.tolerance(i)] for i in rows])
+        kbs = np.array([self.state[i].keyboard for i in rows], dtype=int)
+        targets = np.array([self.target(i) for i in rows], dtype=int)
+        tgt = self._key_pos[kbs, targets]
+        tol = (self.curriculum.tolerance * self._tolerance_scale[kbs])[:, None]  # as `tolerance`, every row
         parts = [q, qd * QVEL_SCALE, tol, tip, tgt, tgt - tip]
         if self.task.obs_layout == "v2":
-            rows = list(rows)
-            armed = np.array([[float(self.state[i].armed)] for i in rows])
-            half = np.stack([kb.half_extents[t] for kb, t in zip(kbs, targets)]) * HALF_EXTENT_SCALE
+            armed = np.array([[float(self.state[i].press.armed)] for i in rows])
+            half = self._shown_half[kbs, targets] * HALF_EXTENT_SCALE
             parts += [self.activation[rows], self.excitation[rows], armed, half]
         if self.task.efference_steps:
-            parts.append(self.commands[list(rows)].reshape(len(parts[0]), -1))
+            parts.append(self.commands[rows].reshape(len(rows), -1))
         return np.concatenate(parts, axis=1).astype(np.float32)
 
     def seed(self, seed: int) -> None:
@@ -458,7 +479,7 @@ class TypingBatch:
             if s.releasing:
                 out = self.task_rules.release_outcome(s.armed, s.pressed_correct, timed_out)
             else:
-                out = self.task_rules.outcome(self.fingertip(i), self.keyboard_of(i).reach_pos[self.target(i)],
+                out = self.task_rules.outcome(self._views[i][2], self.keyboard_of(i).reach_pos[self.target(i)],
                                               self.tolerance(i), hit, timed_out)
             reward[i] = out.reward
             infos[i].update(out.terms)
@@ -491,31 +512,34 @@ class TypingBatch:
         s = self.state[i]
         s.pos += 1
         if s.seed is not None and s.pos < len(s.sequence):
-            self.rngs[i] = np.random.default_rng((*s.seed, s.pos))
+            self.rngs[i] = _generator((*s.seed, s.pos))
 
     def _physics(self, i: int, dt: float) -> tuple[Hit | None, bool]:
         """Step slot i through its planned control period; stage 2 stops at the first hit. (hit, unstable)."""
         s, d = self.state[i], self.datas[i]
-        model = self.keyboards[s.keyboard].model
-        acts = self.period_activation[i]  # planned by `actuate_rows`
+        kb = self.keyboards[s.keyboard]
+        model, keypad = kb.model, kb.keypad
+        ctrl, sensor, qacc = self._views[i][3:]
+        k = self.index.fingertip_height  # the fingertip's height after each mj_step, in `sensor`
+        step = mujoco.mj_step
+        t0 = s.steps * self.substeps
         hit: Hit | None = None
         sub = 0
-        keypad = self.keyboards[s.keyboard].keypad
-        sensor, k = d.sensordata, self.index.fingertip_height  # the fingertip's height after each mj_step
-        lo, hi = keypad.idle_band(s.press) if keypad.fingertip else (0.0, 0.0)
-        for sub in range(self.substeps):
-            d.ctrl[:] = acts[sub]
-            mujoco.mj_step(model, d)
+        fingertip = keypad.fingertip
+        lo, hi = keypad.idle_band(s.press) if fingertip else (0.0, 0.0)
+        for sub, u in enumerate(self.period_activation[i]):  # planned by `actuate_rows`
+            ctrl[:] = u
+            step(model, d)
             # fast paths: nothing can register or re-arm in this physics step
-            if keypad.fingertip:
+            if fingertip:
                 if lo < sensor[k] <= hi:
                     continue
-            elif d.ncon == 0 and s.armed:  # the paper's rule: nothing touches, nothing to re-arm
+            elif d.ncon == 0 and s.press.armed:  # the paper's rule: nothing touches, nothing to re-arm
                 continue
-            h = self.register_contacts(i, (s.steps * self.substeps + sub + 1) * dt)
-            if keypad.fingertip:
+            h = self.register_contacts(i, (t0 + sub + 1) * dt)
+            if fingertip:
                 lo, hi = keypad.idle_band(s.press)
-            if s.releasing and s.armed:  # released: that ends the episode of the last press
+            if s.releasing and s.press.armed:  # released: that ends the episode of the last press
                 self.settle(i, sub + 1)
                 break
             if h is not None and hit is None:
@@ -524,14 +548,15 @@ class TypingBatch:
                     self.settle(i, sub + 1)
                     break  # the first hit ends the episode
         self.physics_steps += sub + 1
-        return hit, not np.isfinite(d.qacc).all()
+        return hit, not all(map(math.isfinite, qacc.tolist()))
 
     def _end_episode(self, i: int, out: Outcome, hit: Hit | None, info: dict) -> None:
         s = self.state[i]
         self.curriculum.record(out.success)
         info["episode_success"] = out.success
         info["episode_steps"] = s.steps
-        info["terminal_observation"] = self.observe(i)  # before the target moves on
+        if self.terminal_observations:
+            info["terminal_observation"] = self.observe(i)  # before the target moves on
         info["episode_s"] = hit.t_s if hit is not None else s.steps * self.task.control_dt_s
         s.steps = 0
         if s.releasing:  # released (or out of time): the target moved on at the press

@@ -89,11 +89,23 @@ class HeldNoise:
         return self._plans[key]
 
     def period(self, i: int, rng: np.random.Generator, K: int) -> np.ndarray:
-        which, n_new, left = self._plan(int(self.left[i]), K)
+        out = np.empty((2, K, self.z.shape[2]))
+        self.period_into(out, i, rng, K)
+        return out
+
+    def period_into(self, out: np.ndarray, i: int, rng: np.random.Generator, K: int) -> None:
+        """`period` written into `out` (2, K, joints)."""
+        left0 = int(self.left[i])
+        if left0 == 0 and K % self.hold == 0:  # whole draws from the period's start: each step's draw is new
+            new = rng.standard_normal((2, K // self.hold, self.z.shape[2]))
+            out.reshape(2, K // self.hold, self.hold, -1)[:] = new[:, :, None]
+            self.z[i] = new[:, -1]
+            return
+        which, n_new, left = self._plan(left0, K)
         if n_new:
             draws = np.concatenate([self.z[i][:, None], rng.standard_normal((2, n_new, self.z.shape[2]))], axis=1)
         else:
             draws = self.z[i][:, None]
         self.z[i] = draws[:, n_new]
         self.left[i] = left
-        return draws[:, which]
+        out[:] = draws[:, which]

@@ -262,6 +262,10 @@ class Layout(BaseModel):
             object.__setattr__(self, "_edges", (N, O))
         N, O = self._edges
         p = np.asarray(xy, dtype=float)[..., :2]
+        if p.ndim == 1:  # one point (a press): the same products and sums as the einsum, without its set-up
+            dist = (N[..., 0] * p[0] + N[..., 1] * p[1] - O).max(axis=-1)
+            k = dist.argmin()
+            return k, dist[k]
         signed = np.einsum("kmd,...d->...km", N, p) - O  # >0 outside that edge
         dist = np.max(signed, axis=-1)  # signed distance to each convex key (exact inside and along edges)
         k = np.argmin(dist, axis=-1)

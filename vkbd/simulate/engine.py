@@ -124,6 +124,7 @@ def run_batches(layout: Layout, policy: LoadedPolicy, jobs: dict[str, list[np.nd
         # every job reseeds the slot that types it, so the batch's own seed never draws anything
         b = TypingBatch(layouts[hand], policy.condition, min(MAX_SLOTS, len(seqs)), task,
                         JobQueue(typed, seeds[hand]), _fixed_curriculum(tolerance), seed=0, arm=arm)
+        b.terminal_observations = False  # nothing learns from them here
         for i in range(b.n):
             b.begin_phrase(i)
         batches[hand] = b
@@ -135,13 +136,15 @@ def run_batches(layout: Layout, policy: LoadedPolicy, jobs: dict[str, list[np.nd
         if not any(a.any() for a in active.values()):
             break
         obs = [b.observe_all() for b in batches.values()]
-        # each active arm's policy noise from its own job's generator
-        noise = [np.stack([b.rngs[i].standard_normal(n_act) if active[hand][i] else np.zeros(n_act)
-                           for i in range(b.n)]) for hand, b in batches.items()]
         rows = sum(len(o) for o in obs)
-        pad = POLICY_ROWS - rows
-        o_all = np.concatenate(obs + [np.zeros((pad, obs[0].shape[1]), np.float32)])
-        n_all = np.concatenate(noise + [np.zeros((pad, n_act))]).astype(np.float32)
+        o_all = np.concatenate(obs + [np.zeros((POLICY_ROWS - rows, obs[0].shape[1]), np.float32)])
+        # each active arm's policy noise from its own job's generator
+        n_all = np.zeros((POLICY_ROWS, n_act), np.float32)
+        row = 0
+        for hand, b in batches.items():
+            for i in np.flatnonzero(active[hand]):
+                n_all[row + i] = b.rngs[i].standard_normal(n_act)
+            row += b.n
         actions = policy.actor.act(torch.from_numpy(o_all), noise=torch.from_numpy(n_all)).numpy()[:rows]
         start = 0
         for (hand, b), o in zip(batches.items(), obs):
