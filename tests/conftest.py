@@ -113,24 +113,6 @@ def random_policy(tmp_path_factory):
     return export_untrained_policy(tmp_path_factory.mktemp("policy") / "random-mid-air")
 
 
-@pytest.fixture(scope="session")
-def legacy_policy(tmp_path_factory):
-    """An untrained policy as the first vkbd wrote them (format 1: observation v1 of 24 values, no arm
-    record, so the old joint damping and the paper's instant motors): only for tests of loading old policies."""
-    import torch
-
-    from vkbd.policy.actor import Actor
-    from vkbd.policy.io import save_policy
-
-    torch.manual_seed(0)
-    out = tmp_path_factory.mktemp("policy") / "legacy-mid-air"
-    meta = {"format": "vkbd-policy/1", "condition": "mid-air", "layout": "dudley2019-hex", "obs_dim": 24,
-            "act_dim": 7, "hidden": [256, 256], "stages": {"2": {"tolerance_m": 0.0}},
-            "noise": {"signal_sd": 0.1, "constant_sd": 0.02}, "control_dt_s": 0.02}
-    save_policy(out, Actor(24).state_dict(), meta)
-    return out
-
-
 class CliResult:
     def __init__(self, returncode, stdout, stderr):
         self.returncode, self.stdout, self.stderr = returncode, stdout, stderr

@@ -90,6 +90,24 @@ def test_the_test_policy_is_exported_like_the_shipped_ones(random_policy):
     assert MotorNoise(**test.metadata["noise"]).interval_s == 0.02  # the sources' interval (docs/arm-model.md)
 
 
+@pytest.fixture(scope="module")
+def legacy_policy(tmp_path_factory):
+    """An untrained policy as the first vkbd wrote them (format 1: observation v1 of 24 values, no arm
+    record, so the old joint damping and the paper's instant motors): only for tests of loading old policies."""
+    import torch
+
+    from vkbd.policy.actor import Actor
+    from vkbd.policy.io import save_policy
+
+    torch.manual_seed(0)
+    out = tmp_path_factory.mktemp("policy") / "legacy-mid-air"
+    meta = {"format": "vkbd-policy/1", "condition": "mid-air", "layout": "dudley2019-hex", "obs_dim": 24,
+            "act_dim": 7, "hidden": [256, 256], "stages": {"2": {"tolerance_m": 0.0}},
+            "noise": {"signal_sd": 0.1, "constant_sd": 0.02}, "control_dt_s": 0.02}
+    save_policy(out, Actor(24).state_dict(), meta)
+    return out
+
+
 def test_an_old_policy_loads_and_types_with_the_set_up_it_was_trained_on(legacy_policy):
     """A format-1 policy (observation v1, no arm record) still simulates: the old damping, instant motors."""
     from vkbd.model.arm import INSTANT, LEGACY_DAMPING

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import mujoco
 import numpy as np
@@ -129,6 +129,22 @@ class TaskConfig(BaseModel):
         return HitTask(self.reward_step, self.reward_correct, self.reward_wrong)
 
 
+class _Views(NamedTuple):
+    """Arrays of one arm's MjData that the hot path reads and writes, made once (each attribute read of an
+    MjData makes a new array object)."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    fingertip: np.ndarray  # the fingertip site's position, thorax frame
+    ctrl: np.ndarray
+    sensordata: np.ndarray
+    qacc: np.ndarray
+
+    @classmethod
+    def of(cls, d: mujoco.MjData, fingertip_site: int) -> "_Views":
+        return cls(d.qpos, d.qvel, d.site_xpos[fingertip_site], d.ctrl, d.sensordata, d.qacc)
+
+
 @dataclass
 class Hit:
     env: int
@@ -203,11 +219,12 @@ class TypingBatch:
         self.model = self.keyboards[0].model
         self.index = self.keyboards[0].index
         self.datas = [mujoco.MjData(self.model) for _ in range(n)]
-        self._views = [self._data_views(d) for d in self.datas]
+        self._views = [_Views.of(d, self.index.fingertip_site) for d in self.datas]
         self.state = [_EnvState() for _ in range(n)]
         # what the observations gather per slot, stacked over the keyboards (whose keys all come in one order)
         self._key_pos = np.stack([kb.key_pos for kb in self.keyboards])
         self._shown_half = np.stack([kb.half_extents for kb in self.keyboards])
+        # what `tolerance` scales the curriculum's by on each keyboard
         self._tolerance_scale = np.array([kb.size_scale if task.stage == 1 else kb.pitch_scale for kb in self.keyboards])
         self.terminal_observations = True  # into each ended episode's info (a learner needs them, simulation not)
         self.seed(seed)
@@ -243,13 +260,8 @@ class TypingBatch:
         return Keyboard(layout, model, index, keypad, key_pos, reach_pos, centers, shown, size_scale, pitch_scale)
 
     # ---- physics accessors ----------------------------------------------------------------
-    def _data_views(self, d: mujoco.MjData) -> tuple[np.ndarray, ...]:
-        """Views into d that the hot path reads and writes: qpos, qvel, the fingertip, controls, sensors
-        (made once: each attribute access of an MjData makes a new array)."""
-        return d.qpos, d.qvel, d.site_xpos[self.index.fingertip_site], d.ctrl, d.sensordata, d.qacc
-
     def fingertip(self, i: int) -> np.ndarray:
-        return self.datas[i].site_xpos[self.index.fingertip_site]
+        return self._views[i].fingertip
 
     def joint_state(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         d = self.datas[i]
@@ -377,8 +389,7 @@ class TypingBatch:
     def tolerance(self, i: int) -> float:
         """The curriculum's tolerance on this slot's keyboard: stage 1 relative to the key size (a sphere of
         the key's radius at the floor), stage 2 relative to the pitch (centre distances)."""
-        kb = self.keyboards[self.state[i].keyboard]
-        return self.curriculum.tolerance * (kb.size_scale if self.task.stage == 1 else kb.pitch_scale)
+        return float(self.curriculum.tolerance * self._tolerance_scale[self.state[i].keyboard])
 
     def begin_phrase(self, i: int) -> bool:
         """Draw the next phrase (and, with several geometries, its keyboard) and reset the arm; False when
@@ -399,7 +410,7 @@ class TypingBatch:
             if k != s.keyboard:
                 s.keyboard = k
                 self.datas[i] = mujoco.MjData(self.keyboards[k].model)
-                self._views[i] = self._data_views(self.datas[i])
+                self._views[i] = _Views.of(self.datas[i], self.index.fingertip_site)
         self.reset_arm(i)
         return True
 
@@ -411,9 +422,9 @@ class TypingBatch:
         rows = np.arange(self.n) if rows is None else np.asarray(rows, dtype=int)
         if self._sensed is None:
             views = [self._views[i] for i in rows]
-            q = np.array([v[0] for v in views])[:, self.index.joint_qpos]
-            qd = np.array([v[1] for v in views])[:, self.index.joint_dof]
-            tip = np.array([v[2] for v in views])
+            q = np.array([v.qpos for v in views])[:, self.index.joint_qpos]
+            qd = np.array([v.qvel for v in views])[:, self.index.joint_dof]
+            tip = np.array([v.fingertip for v in views])
         else:
             kp, kv = self.delay_steps
             felt = [self._sensed[i][-1 - min(kp, len(self._sensed[i]) - 1)] for i in rows]
@@ -479,7 +490,7 @@ class TypingBatch:
             if s.releasing:
                 out = self.task_rules.release_outcome(s.armed, s.pressed_correct, timed_out)
             else:
-                out = self.task_rules.outcome(self._views[i][2], self.keyboard_of(i).reach_pos[self.target(i)],
+                out = self.task_rules.outcome(self.fingertip(i), self.keyboard_of(i).reach_pos[self.target(i)],
                                               self.tolerance(i), hit, timed_out)
             reward[i] = out.reward
             infos[i].update(out.terms)
@@ -519,7 +530,8 @@ class TypingBatch:
         s, d = self.state[i], self.datas[i]
         kb = self.keyboards[s.keyboard]
         model, keypad = kb.model, kb.keypad
-        ctrl, sensor, qacc = self._views[i][3:]
+        views = self._views[i]
+        ctrl, sensor = views.ctrl, views.sensordata
         k = self.index.fingertip_height  # the fingertip's height after each mj_step, in `sensor`
         step = mujoco.mj_step
         t0 = s.steps * self.substeps
@@ -548,7 +560,7 @@ class TypingBatch:
                     self.settle(i, sub + 1)
                     break  # the first hit ends the episode
         self.physics_steps += sub + 1
-        return hit, not all(map(math.isfinite, qacc.tolist()))
+        return hit, not all(map(math.isfinite, views.qacc.tolist()))
 
     def _end_episode(self, i: int, out: Outcome, hit: Hit | None, info: dict) -> None:
         s = self.state[i]
