@@ -8,7 +8,8 @@ trains on: a press counts on a drawn target only, and one outside both is a miss
 (a typing policy or one of `vkbd train --lab`) taps them alternately, `--taps` times per arm; the
 movement time of a tap is the time from the previous press to this one. Prints each
 condition's mean movement time of correct taps, error rate and the sd of the press points along the
-movement axis (every judged tap, misses included, ISO 9241-9's endpoint spread), the error rate per W,
+movement axis (ISO 9241-9's endpoint spread: every judged press, misses included, nearer the aimed
+target than the one it left; a press back on the start is a slip, not aim), the error rate per W,
 the fingertip's mean peak speed and the share of single-peaked speed profiles, the fit on the effective
 index of difficulty (ISO 9241-9: We = 4.133 sd, IDe = log2(D / We + 1)), then the least-squares fit
 over the conditions, MT = a + b * ID with ID = log2(D / W + 1), as the last line:
@@ -38,7 +39,8 @@ DISTANCES_MM = (50.0, 100.0, 150.0, 200.0)
 
 def tap(policy, layout, arms: int, taps: int, seed: int):
     """(movement times of correct taps, errors, taps judged, peak speeds, single-peaked flags, press
-    points' overshoots past the aimed target's centre along the movement axis in m, one per judged press)."""
+    points' overshoots past the aimed target's centre along the movement axis in m, of the judged presses
+    nearer the aimed target than the start)."""
     seq = np.array([i % 2 for i in range(taps)])  # a b a b ...
     seeds = {RIGHT: [job_seed(seed, 0, a, RIGHT) for a in range(arms)], LEFT: []}
     paths: dict = {}
@@ -47,15 +49,17 @@ def tap(policy, layout, arms: int, taps: int, seed: int):
                            count_misses=True, lead_in=0)[RIGHT]
     times, errors, n, peaks, single, offsets = [], 0, 0, [], [], []
     centre_x = {k: float(layout.keys[k].x) for k in (0, 1)}
+    half_distance = abs(centre_x[1] - centre_x[0]) / 2
     dt = float(policy.metadata.get("control_dt_s", 0.02))  # the paths are sampled every control step
     for job, path in zip(episodes, paths[RIGHT]):
         p = np.array(path)
         ends = np.cumsum([math.ceil(ep.duration_s / dt - 1e-9) for ep in job])
         for k, ep in enumerate(job[2:], start=2):  # the first two taps start from the ready pose
             n += 1
-            if np.isfinite(ep.xy[0]):  # a press (not a timeout): its overshoot past the target's centre
-                aim = int(seq[k])
-                offsets.append((float(ep.xy[0]) - centre_x[aim]) * (1.0 if centre_x[aim] > centre_x[1 - aim] else -1.0))
+            aim = int(seq[k])
+            overshoot = (float(ep.xy[0]) - centre_x[aim]) * (1.0 if centre_x[aim] > centre_x[1 - aim] else -1.0)
+            if abs(overshoot) < half_distance:  # a press (not a timeout) aimed at this target
+                offsets.append(overshoot)
             if ep.key == seq[k] and job[k - 1].key == seq[k - 1]:
                 times.append(ep.duration_s * 1000)
                 seg = p[ends[k - 1]:ends[k]]
