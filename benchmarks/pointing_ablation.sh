@@ -19,8 +19,8 @@
 #   vr-20ms-phrase-spread-effort100x  the same with a 100 times heavier effort cost (1e-2): where effort weighs as time does
 #   vr-20ms-phrase-spread2  vr-20ms-phrase-spread with spread starts in both stages
 #   vr-20ms-phrase-spread2-delay  the same sensing the joints 60 ms and the fingertip 100 ms late, with the last 5 commands
-#   vr-20ms-phrase-spread2-delay-sdn  the same with the signal-dependent noise only (no constant noise), as in
-#             Harris & Wolpert's (1998) account of the speed-accuracy trade-off
+#   vr-20ms-phrase-spread2-sdn, vr-20ms-phrase-spread2-delay-sdn  those two with the signal-dependent noise
+#             only (no constant noise), as in Harris & Wolpert's (1998) account of the speed-accuracy trade-off
 set -euo pipefail
 cd "$(dirname "$0")/.."
 OUT=${1:-runs/lab}
@@ -55,6 +55,7 @@ flags() {
     vr-20ms-phrase-spread-effort100x) echo "$(flags vr-20ms-phrase-spread) --effort-weight 1e-2" ;;
     vr-20ms-phrase-spread2) echo "$common --noise-interval 0.02 --episode-end phrase --reset-spread 0.5 --reset-spread-stages 1,2" ;;
     vr-20ms-phrase-spread2-delay) echo "$(flags vr-20ms-phrase-spread2) --sensory-delay 0.06,0.1 --efference-copies 5" ;;
+    vr-20ms-phrase-spread2-sdn) echo "$(flags vr-20ms-phrase-spread2) --noise-constant 0" ;;
     vr-20ms-phrase-spread2-delay-sdn) echo "$(flags vr-20ms-phrase-spread2-delay) --noise-constant 0" ;;
     *) echo "unknown variant $1" >&2; exit 2 ;;
   esac
