@@ -242,6 +242,20 @@ def test_cli_writes_both_tables_with_provenance(tmp_path, random_policy):
     assert pd.read_parquet(tmp_path / "t.parquet")["layout_sha256"].iloc[0] == sha256_of(layout)
 
 
+def test_condition_defaults_to_the_policys_own(tmp_path, random_policy):
+    from conftest import export_untrained_policy
+
+    surface = export_untrained_policy(tmp_path / "random-surface", "surface")
+    phrases = tmp_path / "p.txt"
+    phrases.write_text("ab\n")
+    proc = invoke("simulate", ROOT / "layouts/compact-hex20.json", phrases, "--policy", surface, "--workers", "1",
+                  "-o", tmp_path / "t.csv")
+    assert proc.returncode == 0, proc.stderr
+    assert ", surface, " in proc.stdout
+    assert_user_error(invoke("simulate", ROOT / "layouts/compact-hex20.json", phrases, "--policy", surface,
+                             "--condition", "mid-air", "-o", tmp_path / "u.csv"), "trained for condition 'surface'")
+
+
 def test_video_is_written_and_decodes(tmp_path, random_policy):
     imageio = pytest.importorskip("imageio.v2")
     from vkbd.simulate.video import render_phrase

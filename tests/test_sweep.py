@@ -236,6 +236,17 @@ def test_unreachable_variant_reported(tmp_path, random_policy, cluster, vkbd):
     assert "1 grid point(s) out of reach" in proc.stdout
 
 
+def test_condition_defaults_to_the_policys_own(tmp_path, cluster, vkbd):
+    from conftest import export_untrained_policy
+
+    surface = export_untrained_policy(tmp_path / "random-surface", "surface")
+    out = tmp_path / "out"
+    proc = vkbd("sweep", LAYOUT, _phrases(tmp_path, "ab"), "--param", "key_scale=1", "--policy", surface,
+                "--scheduler", cluster[0].scheduler_address, "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads((out / "sweep.json").read_text())["condition"] == "surface"
+
+
 def test_task_errors_are_retried_once_then_reported(tmp_path, cluster):
     """The retry loop on a real cluster: a transient failure is retried, a persistent one reported."""
     from vkbd.sweep.runner import execute

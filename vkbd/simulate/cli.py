@@ -10,7 +10,7 @@ import typer
 
 from vkbd.errors import VkbdError
 from vkbd.simulate.options import (Condition, Hands, Lowercase, PolicyDir, Repeats, Seed, SkipUnsupported,
-                                   check_counts)
+                                   check_counts, resolve_condition)
 
 
 def _outputs(output: Path | None, phrases: Path, builtin: bool) -> tuple[Path, Path]:
@@ -35,7 +35,7 @@ def simulate_command(
     layout: Optional[Path] = typer.Argument(None, help="layout JSON (default: the study keyboard)"),
     phrases: Optional[Path] = typer.Argument(None, help="one phrase per line (default: a small built-in list)"),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="traces .csv or .parquet (default: next to PHRASES)"),
-    condition: Condition = "mid-air",
+    condition: Condition = None,
     policy: PolicyDir = None,
     hands: Hands = 2,
     repeats: Repeats = 1,
@@ -62,6 +62,7 @@ def simulate_command(
     from vkbd.files import check_output
     from vkbd.simulate.summary import add_timeouts, stall_warning, summary_table
 
+    condition = resolve_condition(condition, policy)
     check_condition(condition)
     check_counts(hands, repeats, seed, workers)
     if video is not None and video.suffix != ".mp4":

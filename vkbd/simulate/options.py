@@ -10,7 +10,8 @@ import typer
 
 from vkbd.errors import VkbdError
 
-Condition = Annotated[str, typer.Option("--condition", help="mid-air | surface")]
+Condition = Annotated[Optional[str], typer.Option(
+    "--condition", help="mid-air | surface (default: the condition the --policy was trained for, else mid-air)")]
 PolicyDir = Annotated[Optional[Path], typer.Option(
     "--policy", help="policy directory (default: the shipped one for the condition)")]
 Hands = Annotated[int, typer.Option("--hands", help="2: bimanual composite; 1: the right arm types everything")]
@@ -22,6 +23,18 @@ SkipUnsupported = Annotated[bool, typer.Option("--skip-unsupported", help="skip 
 Scheduler = Annotated[Optional[str], typer.Option(
     "--scheduler", metavar="tcp://HOST:8786", help="existing dask scheduler (default: a LocalCluster)")]
 Workers = Annotated[int, typer.Option("--workers", help="LocalCluster worker processes (0: one per core)")]
+
+
+def resolve_condition(condition: str | None, policy: Path | None) -> str:
+    """--condition as given; without it the condition the --policy was trained for (a surface policy needs no
+    --condition surface beside it), or mid-air with the shipped policies."""
+    if condition is not None:
+        return condition
+    if policy is None:
+        return "mid-air"
+    from vkbd.policy.io import load_policy
+
+    return load_policy(policy).condition
 
 
 def check_counts(hands: int, repeats: int, seed: int = 0, workers: int = 0) -> None:

@@ -10,7 +10,7 @@ import typer
 
 from vkbd.errors import VkbdError
 from vkbd.simulate.options import (Condition, Hands, Lowercase, PolicyDir, Repeats, Scheduler, Seed, SkipUnsupported,
-                                   Workers)
+                                   Workers, resolve_condition)
 
 
 def sweep_command(
@@ -21,7 +21,7 @@ def sweep_command(
         help="swept parameter (repeatable): key_scale, key_size, tilt_deg or distance_m; START:STOP:STEP (stop "
              "included), A,B,C or one value"),
     output: Optional[Path] = typer.Option(None, "-o", "--output", help="output directory (default: sweep-LAYOUT)"),
-    condition: Condition = "mid-air",
+    condition: Condition = None,
     policy: PolicyDir = None,
     repeats: Repeats = 1,
     hands: Hands = 2,
@@ -47,6 +47,7 @@ def sweep_command(
     from vkbd.simulate.options import check_counts
 
     check_counts(hands, repeats, seed, workers)
+    condition = resolve_condition(condition, policy)
     specs = parse_params(param)
     if scheduler is not None and workers:
         raise VkbdError("--workers: not used with --scheduler (the cluster has its own workers)")
