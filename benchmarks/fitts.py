@@ -48,8 +48,9 @@ def tap(policy, layout, arms: int, taps: int, seed: int):
     episodes = run_batches(layout, policy, {RIGHT: [seq] * arms, LEFT: []}, seeds, paths=paths,
                            count_misses=True, lead_in=0)[RIGHT]
     times, errors, n, peaks, single, offsets = [], 0, 0, [], [], []
-    centre_x = {k: float(layout.keys[k].x) for k in (0, 1)}
+    centre_x = [float(layout.keys[k].x) for k in (0, 1)]
     half_distance = abs(centre_x[1] - centre_x[0]) / 2
+    away = [math.copysign(1.0, centre_x[k] - centre_x[1 - k]) for k in (0, 1)]  # each target's far side
     dt = float(policy.metadata.get("control_dt_s", 0.02))  # the paths are sampled every control step
     for job, path in zip(episodes, paths[RIGHT]):
         p = np.array(path)
@@ -57,7 +58,7 @@ def tap(policy, layout, arms: int, taps: int, seed: int):
         for k, ep in enumerate(job[2:], start=2):  # the first two taps start from the ready pose
             n += 1
             aim = int(seq[k])
-            overshoot = (float(ep.xy[0]) - centre_x[aim]) * (1.0 if centre_x[aim] > centre_x[1 - aim] else -1.0)
+            overshoot = (float(ep.xy[0]) - centre_x[aim]) * away[aim]
             if abs(overshoot) < half_distance:  # a press (not a timeout) aimed at this target
                 offsets.append(overshoot)
             if ep.key == seq[k] and job[k - 1].key == seq[k - 1]:

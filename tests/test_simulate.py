@@ -12,7 +12,7 @@ import pandas as pd
 import pytest
 
 import vkbd
-from conftest import ROOT, assert_user_error, invoke, run_cli
+from conftest import ROOT, assert_user_error, export_untrained_policy, invoke, run_cli
 from vkbd.files import sha256_of
 from vkbd.simulate.summary import add_timeouts, n_stalled, stall_warning, summary_table
 from vkbd.errors import VkbdError
@@ -242,9 +242,7 @@ def test_cli_writes_both_tables_with_provenance(tmp_path, random_policy):
     assert pd.read_parquet(tmp_path / "t.parquet")["layout_sha256"].iloc[0] == sha256_of(layout)
 
 
-def test_condition_defaults_to_the_policys_own(tmp_path, random_policy):
-    from conftest import export_untrained_policy
-
+def test_condition_defaults_to_the_policys_own(tmp_path):
     surface = export_untrained_policy(tmp_path / "random-surface", "surface")
     phrases = tmp_path / "p.txt"
     phrases.write_text("ab\n")

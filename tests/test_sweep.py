@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from conftest import ROOT, assert_user_error, run_cli, run_cli_in_process
+from conftest import ROOT, assert_user_error, export_untrained_policy, run_cli, run_cli_in_process
 from vkbd.errors import VkbdError
 from vkbd.sweep.grid import grid_points, parse_param, parse_params
 
@@ -237,8 +237,6 @@ def test_unreachable_variant_reported(tmp_path, random_policy, cluster, vkbd):
 
 
 def test_condition_defaults_to_the_policys_own(tmp_path, cluster, vkbd):
-    from conftest import export_untrained_policy
-
     surface = export_untrained_policy(tmp_path / "random-surface", "surface")
     out = tmp_path / "out"
     proc = vkbd("sweep", LAYOUT, _phrases(tmp_path, "ab"), "--param", "key_scale=1", "--policy", surface,

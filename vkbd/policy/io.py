@@ -80,10 +80,10 @@ class LoadedPolicy:
         return f"{self.directory.name}@{self.metadata['sha256'][:8]}"
 
 
-def load_policy(directory: str | Path, condition: str | None = None) -> LoadedPolicy:
-    """Load an exported policy; checks its sha256 and (if given) that it was trained for `condition`."""
-    directory = Path(directory)
-    meta_path, weights = directory / METADATA, directory / WEIGHTS
+def read_metadata(directory: str | Path) -> dict:
+    """An exported policy's metadata, with the fields every policy has (its condition, its weights' sha256),
+    without loading the weights."""
+    meta_path = Path(directory) / METADATA
     if not meta_path.is_file():
         raise VkbdError(f"{directory}: not a policy directory (no {METADATA}); train one with 'vkbd train'")
     try:
@@ -93,6 +93,14 @@ def load_policy(directory: str | Path, condition: str | None = None) -> LoadedPo
     for field in ("condition", "sha256"):
         if field not in meta:
             raise VkbdError(f"{meta_path}: metadata has no '{field}'")
+    return meta
+
+
+def load_policy(directory: str | Path, condition: str | None = None) -> LoadedPolicy:
+    """Load an exported policy; checks its sha256 and (if given) that it was trained for `condition`."""
+    directory = Path(directory)
+    meta_path, weights = directory / METADATA, directory / WEIGHTS
+    meta = read_metadata(directory)
     if not weights.is_file():
         raise VkbdError(f"{weights}: policy weights missing")
     if "behaviour_sha256" in meta and behaviour_sha256(meta) != meta["behaviour_sha256"]:

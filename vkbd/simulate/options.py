@@ -32,9 +32,9 @@ def resolve_condition(condition: str | None, policy: Path | None) -> str:
         return condition
     if policy is None:
         return "mid-air"
-    from vkbd.policy.io import load_policy
+    from vkbd.policy.io import read_metadata
 
-    return load_policy(policy).condition
+    return read_metadata(policy)["condition"]
 
 
 def check_counts(hands: int, repeats: int, seed: int = 0, workers: int = 0) -> None:
