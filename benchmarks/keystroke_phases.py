@@ -3,7 +3,8 @@
     python benchmarks/keystroke_phases.py [--policies DIR] [--phrases FILE] [--limit 100] [--hands 1]
 
 Each keystroke is the interval from one hit to the next, split at 2 ms resolution into
-- contact: from the hit until the arm touches the keyboard no more (the press and release),
+- contact: from the hit until the keys are left (the press and release): on a fingertip keyboard until
+  the fingertip is back above the key plane, with the paper's press rule until the arm touches nothing,
 - lift-off: from there until the fingertip is clear of the keys (the lift-off rule: 5 mm above them),
 - approach: from there to the next hit.
 Also the share of key-to-key movements whose fingertip speed profile (sampled every 20 ms control
@@ -21,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from vkbd.env.core import TypingBatch
+from vkbd.env.press import Keypad
 from vkbd.layout import default_layout
 from vkbd.paths import shipped_policy_dir
 from vkbd.policy.io import load_policy
@@ -31,9 +33,24 @@ from vkbd.simulate.phrases import BUILTIN_PHRASES, read_phrases
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "phrases" / "mackenzie-soukoreff-500.txt"
 
 
+def off_the_keys(keypad: Keypad, d) -> bool:
+    """Has the press left the keys: the fingertip above the key plane (fingertip presses), or the arm
+    touching nothing (the paper's rule)?"""
+    if keypad.fingertip:
+        return float(d.site_xpos[keypad.index.fingertip_site] @ keypad.normal) > keypad.touch_at
+    return d.ncon == 0
+
+
 def instrument(events: dict) -> None:
-    """Record, per (batch, slot, phrase, character), when contact ended and when the arm was armed again."""
-    original = TypingBatch.register_contacts
+    """Record, per (batch, slot, phrase, character), when contact ended and when the arm was armed again.
+
+    The batch's fast path checks a disarmed fingertip only when it rises 5 mm clear, so the fingertip's
+    return above the plane would go unseen: while disarmed, every physics step is checked (the fast path
+    and the full check agree on every step, so the traces stay the same)."""
+    original, band = TypingBatch.register_contacts, Keypad.idle_band
+
+    def every_step_while_disarmed(self, s):
+        return (np.inf, -np.inf) if not s.armed else band(self, s)
 
     def recording(self, i, t_s):
         s, d = self.state[i], self.datas[i]
@@ -42,12 +59,13 @@ def instrument(events: dict) -> None:
         if not was_armed:
             key = (id(self), i, s.serial, s.pos)
             ev = events[key]
-            if d.ncon == 0 and "contact_end" not in ev:
+            if "contact_end" not in ev and off_the_keys(self.keyboards[s.keyboard].keypad, d):
                 ev["contact_end"] = t_s
             if s.armed and "armed" not in ev:
                 ev["armed"] = t_s
         return hit
 
+    Keypad.idle_band = every_step_while_disarmed
     TypingBatch.register_contacts = recording
 
 
